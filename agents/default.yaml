@@ -6,16 +6,19 @@
 # * Actor and critic LSTMs of 128 (sb3-contrib's default: two of 256).
 # * 8 envs (the CPU count is the trainer's default): a policy forward costs about the same for 2 or 8 envs, so
 #   8 envs of 128 steps give the same 1024-step rollout as the paper's 2 x 512 at a fraction of the time.
-# * n_epochs 4 instead of 10: 2.5x fewer gradient passes per env step. Whether that costs learning per step is
-#   what the equal-steps comparison in the README checks.
+# * The whole 1024-step rollout is one minibatch, for 8 epochs (the paper: batch 128, 10 epochs). sb3-contrib's
+#   recurrent buffer cuts minibatches as contiguous env-major slices, so a small minibatch is one env's few
+#   episodes, and advantage normalisation within it blows up their noise; on RoomSeen that collapsed learning
+#   (see the rooms section). Whether the recipe learns per step as well as the paper's is what the equal-steps
+#   comparison in the README checks (on the rooms; the mazes' 10M-frame budget is beyond a CPU session).
 # * torch runs one intra-op thread (the trainer's default): see TrainConfig.torch_threads.
 
 Tolman/CrossMaze-v0: &maze
   algo: RecurrentPPO
   policy: CnnLstmPolicy
   n_steps: 128
-  batch_size: 128
-  n_epochs: 4
+  batch_size: rollout
+  n_epochs: 8
   learning_rate: 3.0e-4
   gamma: 0.99
   gae_lambda: 0.95
@@ -40,24 +43,31 @@ Tolman/CrossMaze-v0: &maze
 Tolman/Playroom-v0:
   <<: *maze
 
-# Rooms: the paper's optimiser settings (its ViZDoom column: lr 7e-5, gamma 1.0, entropy 0.1), with the compact
-# network and 8 x 128 rollouts. Measured on RoomSeen (README, "Learning per step"): lr 3e-4 with entropy 0.01,
-# 0.03 or 0.05 (with or without reward normalisation, shared or separate CNN) collapsed within 30k steps to a
-# policy that touches nothing (success 0, every episode times out); entropy 0.1 does not collapse.
+# Rooms. Measured on RoomSeen, seed 0 (README, "Learning per step"):
+# * batch_size is the whole 8 x 128 rollout. sb3-contrib's recurrent buffer cuts minibatches as contiguous
+#   env-major slices, so a 128- or 256-step minibatch holds one or two envs' 2-5 episodes, and PPO's per-minibatch
+#   advantage normalisation blows up whatever those few episodes hold. With batch 128 or 256 (lr 2.5e-4 or 3e-4,
+#   entropy 0.01-0.05, with or without reward normalisation or a separate critic CNN) the policy collapsed
+#   within 30-50k steps to touching nothing (success 0); with batch 512 or 1024 it did not, and plain PPO (whose
+#   minibatches are shuffled steps) did not either.
+# * n_epochs 8: a full-batch epoch is a single gradient step; 4 of them per rollout learned nothing by 60k.
+# * lr 2.5e-4, entropy 0.01, gamma 0.99, gae_lambda 0.95 (SB3's Atari settings) with one 64-unit layer per head.
+#   The paper's optimiser settings (lr 7e-5, gamma 1.0, entropy 0.1) did not collapse but had not learned by 100k.
 Tolman/RoomSeen-v0: &room
   algo: RecurrentPPO
   policy: MultiInputLstmPolicy
   n_steps: 128
-  batch_size: 128
-  n_epochs: 4
-  learning_rate: 7.0e-5
-  gamma: 1.0
-  gae_lambda: 0.99
-  ent_coef: 0.1
+  batch_size: rollout
+  n_epochs: 8
+  learning_rate: 2.5e-4
+  gamma: 0.99
+  gae_lambda: 0.95
+  ent_coef: 0.01
   vf_coef: 0.5
   policy_kwargs:
     <<: *compact
     features_extractor_kwargs: {features_dim: 128, convs: [[16, 5, 2], [32, 3, 2], [32, 3, 2]]}
+    net_arch: [64]
   n_envs: 8
   eval: {episodes: 40, deterministic: false}
   rnd: {coef: 5.0}

@@ -4,7 +4,9 @@
 code; ``--recipe PATH.yaml`` takes any file of the same shape. A section holds
 
 * ``algo`` (only ``RecurrentPPO`` today) and ``policy`` (an SB3 policy name);
-* every other RecurrentPPO keyword (``n_steps``, ``batch_size``, ``gamma``, ...), passed through unchanged;
+* every other RecurrentPPO keyword (``n_steps``, ``batch_size``, ``gamma``, ...), passed through unchanged,
+  except ``batch_size: rollout``, which means the whole ``n_steps x n_envs`` rollout at whatever ``n_envs`` the run
+  has (see :meth:`Recipe.learner_kwargs`);
 * ``policy_kwargs``, where ``*_class`` values are ``module:attr`` strings (``torch.nn:ReLU``,
   ``tolman.agents.networks:CompactCNN``) instead of RL Zoo's ``eval``-ed Python, so a recipe file can never
   run code;
@@ -28,12 +30,15 @@ from typing import Any
 
 import yaml
 
-__all__ = ["BUILTIN_RECIPES", "Recipe", "load_recipe", "recipe_path"]
+__all__ = ["BUILTIN_RECIPES", "ROLLOUT_BATCH", "Recipe", "load_recipe", "recipe_path"]
 
 #: Built-in recipe names -> YAML file next to this module.
 BUILTIN_RECIPES: dict[str, str] = {"default": "default.yaml", "paper": "paper.yaml"}
 _ALGOS = ("RecurrentPPO",)
 _TOLMAN_KEYS = ("algo", "policy", "policy_kwargs", "env_kwargs", "eval", "rnd", "n_envs", "normalize")
+#: ``batch_size`` value meaning "the whole rollout" (n_steps x n_envs).
+ROLLOUT_BATCH = "rollout"
+_DEFAULT_N_STEPS = 128  # sb3-contrib RecurrentPPO's default
 _NORMALIZE_KEYS = {"norm_obs": False, "norm_reward": True, "clip_reward": 10.0}
 _EVAL_KEYS = {"episodes": 12, "deterministic": False}
 _RND_KEYS = {
@@ -82,6 +87,19 @@ class Recipe:
     def gamma(self) -> float:
         """The learner's discount, which the trainer also passes to the env as ``shaping_gamma``."""
         return float(self.hyperparams.get("gamma", 0.99))
+
+    def learner_kwargs(self, n_envs: int) -> dict[str, Any]:
+        """RecurrentPPO keyword arguments for a run with ``n_envs`` envs: ``hyperparams`` with ``batch_size:
+        rollout`` resolved to ``n_steps * n_envs``.
+
+        Why a whole-rollout batch is worth a name: sb3-contrib's recurrent buffer cuts minibatches as contiguous
+        env-major slices, so a batch smaller than the rollout holds only a few envs' episodes (see
+        ``agents/default.yaml``), and a literal number would silently change meaning with ``--n-envs``.
+        """
+        kwargs = copy.deepcopy(self.hyperparams)
+        if kwargs.get("batch_size") == ROLLOUT_BATCH:
+            kwargs["batch_size"] = int(kwargs.get("n_steps", _DEFAULT_N_STEPS)) * int(n_envs)
+        return kwargs
 
     def resolved_policy_kwargs(self) -> dict[str, Any]:
         """``policy_kwargs`` with every ``*_class`` string replaced by the class it names."""
@@ -184,6 +202,10 @@ def load_recipe(name_or_path: str, env_id: str) -> Recipe:
     unknown = sorted(set(hyperparams) - _learner_params(algo))
     if unknown:
         raise ValueError(f"{where}: unknown {algo} keys {unknown}")
+    batch = hyperparams.get("batch_size")
+    if batch is not None and batch != ROLLOUT_BATCH and (isinstance(batch, bool) or not isinstance(batch, int)
+                                                        or batch < 2):
+        raise ValueError(f"{where}: batch_size must be an int >= 2 or {ROLLOUT_BATCH!r}, got {batch!r}")
     for key in ("seed", "device", "verbose", "tensorboard_log", "_init_setup_model"):
         if key in hyperparams:
             raise ValueError(f"{where}: {key!r} is set by the trainer, not the recipe")

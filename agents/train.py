@@ -345,7 +345,7 @@ def _build_model(run: _Run, venv: VecEnv, ckpt: Checkpoint | None, device: str) 
     if ckpt is None:
         return RecurrentPPO(
             recipe.policy, venv, seed=cfg.seed, device=device, verbose=0,
-            policy_kwargs=recipe.resolved_policy_kwargs(), **recipe.hyperparams,
+            policy_kwargs=recipe.resolved_policy_kwargs(), **recipe.learner_kwargs(venv.num_envs),
         )
     model = RecurrentPPO.load(ckpt.path, env=venv, device=device)
     # The saved _last_obs belongs to the old processes' episodes; None makes learn() reset the new envs

@@ -116,7 +116,7 @@ def measure_train_speed(
         obs = _obs_label(venv.observation_space)
     try:
         model = RecurrentPPO(recipe.policy, venv, seed=seed, device="cpu", verbose=0,
-                             policy_kwargs=recipe.resolved_policy_kwargs(), **recipe.hyperparams)
+                             policy_kwargs=recipe.resolved_policy_kwargs(), **recipe.learner_kwargs(n))
         rollout = model.n_steps * n
         timed = max(1, -(-steps // rollout)) * rollout
         timer = _Timer()

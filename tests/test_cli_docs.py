@@ -36,7 +36,8 @@ def test_quickstart_has_install_and_test_commands() -> None:
     assert "pytest" in commands[1]
     ci = (ROOT / ".ci" / "run").read_text()
     assert "quickstart_line 2" in ci  # CI checks its command against the README's ...
-    assert any(line.strip() == commands[1] for line in ci.splitlines())  # ... and runs exactly that command
+    # ... and runs exactly that command (through its exit-code-5 wrapper)
+    assert any(line.strip() in (commands[1], f"run_pytest {commands[1]}") for line in ci.splitlines())
 
 
 @pytest.mark.parametrize("env_id", env_ids())

@@ -429,6 +429,30 @@ def test_bad_recipe_keys_rejected(tmp_path: Path) -> None:
         load_recipe(str(bad), FAKE)
 
 
+@pytest.mark.parametrize("n_envs", [1, 3])
+def test_rollout_batch_is_the_whole_rollout_at_any_n_envs(tmp_path: Path, n_envs: int) -> None:
+    from sb3_contrib import RecurrentPPO
+
+    path = tmp_path / "rollout.yaml"
+    path.write_text(FAKE_RECIPE.replace("batch_size: 64", "batch_size: rollout"))
+    out = tmp_path / f"r{n_envs}"
+    result = train(TrainConfig(env_id=FAKE, schedule="sparse", steps=64 * n_envs, out=out, recipe=str(path),
+                               n_envs=n_envs, vec_env="dummy", eval_every=0, eval_episodes=1, progress=False))
+    model = RecurrentPPO.load(out / "checkpoints" / f"step_{result.num_timesteps}.zip", device="cpu")
+    assert model.batch_size == 32 * n_envs == model.n_steps * model.n_envs
+    assert manifest(out)["recipe"]["hyperparams"]["batch_size"] == "rollout"  # as written, beside n_envs
+
+
+@pytest.mark.parametrize("batch", ["all", 1, 0, -4, 2.5, True])
+def test_bad_batch_size_rejected(tmp_path: Path, batch: object) -> None:
+    from tolman.agents.recipes import load_recipe
+
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(f'"*": {{policy: MlpLstmPolicy, batch_size: {json.dumps(batch)}}}\n')
+    with pytest.raises(ValueError, match="batch_size"):
+        load_recipe(str(bad), FAKE)
+
+
 def test_cli_sigterm_mid_run_then_resume(tmp_path: Path) -> None:
     """A real ``tolman train`` process killed with SIGTERM checkpoints, exits 143, and ``--resume`` finishes it."""
     out = tmp_path / "kill"
