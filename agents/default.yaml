@@ -10,7 +10,8 @@
 #   recurrent buffer cuts minibatches as contiguous env-major slices, so a small minibatch is one env's few
 #   episodes, and advantage normalisation within it blows up their noise; on RoomSeen that collapsed learning
 #   (see the rooms section). Whether the recipe learns per step as well as the paper's is what the equal-steps
-#   comparison in the README checks (on the rooms; the mazes' 10M-frame budget is beyond a CPU session).
+#   comparison in the README checks, on the rooms; the mazes take it over from the rooms unmeasured, as their
+#   10M-frame budget is beyond a CPU session.
 # * torch runs one intra-op thread (the trainer's default): see TrainConfig.torch_threads.
 
 Tolman/CrossMaze-v0: &maze

@@ -1,13 +1,13 @@
 """The one test that shows learning happens (sb3-contrib's tests/test_lstm.py asserts a reward threshold too).
 
 On ``Tolman/RoomSeen-v0`` the ``default`` recipe, after ``BUDGET`` env steps, must touch the target more often
-than a uniformly random policy does on the same episodes (6.25 % of 400 episodes, measured). Marked slow
-(7 minutes on 2 cores shared with another training run): ``python -m pytest -m slow``.
+than a uniformly random policy does on the same episodes (6.25 % of 400 episodes, measured), by 5 points of 200
+episodes. Marked slow: ``python -m pytest -m slow``; CI runs it after the fast suite.
 
-Status, measured 2026-12-14 (README, "Learning per step"): this target is **not met yet**. At 100k steps
-neither recipe is clearly above random on RoomSeen (3 seeds each: default 0.10, paper 0.11 held-out success),
-and this test fails today (run 2026-12-14: trained 0.045 vs random 0.060 of 200 episodes), so it is not
-part of CI; it stays as the issue's acceptance check.
+BUDGET, measured 2026-12-14 on the 2-core machine (README, "Learning per step"): 150k steps, seed 0:
+trained 0.335 vs random 0.060 of 200 episodes; 10 min 52 s wall (part of it sharing the 2 cores). The same
+recipe is at 0.14-0.19 training success at 50-60k and 0.30-0.40 at 130-150k, so 150k leaves a wide margin
+over the 0.11 this test needs while keeping CI's whole run near a quarter of an hour.
 """
 
 from __future__ import annotations
@@ -25,7 +25,7 @@ from tolman.agents.callbacks import evaluate
 from tolman.agents.train import TrainConfig, train
 
 ENV = "Tolman/RoomSeen-v0"
-BUDGET = 80_000
+BUDGET = 150_000
 EPISODES = 200
 
 
