@@ -45,12 +45,10 @@ Tolman/Playroom-v0:
   <<: *maze
 
 # Rooms. Measured on RoomSeen, seed 0 (README, "Learning per step"):
-# * batch_size is the whole 8 x 128 rollout. sb3-contrib's recurrent buffer cuts minibatches as contiguous
-#   env-major slices, so a 128- or 256-step minibatch holds one or two envs' 2-5 episodes, and PPO's per-minibatch
-#   advantage normalisation blows up whatever those few episodes hold. With batch 128 or 256 (lr 2.5e-4 or 3e-4,
-#   entropy 0.01-0.05, with or without reward normalisation or a separate critic CNN) the policy collapsed
-#   within 30-50k steps to touching nothing (success 0); with batch 512 or 1024 it did not, and plain PPO (whose
-#   minibatches are shuffled steps) did not either.
+# * batch_size: rollout (see the header). With batch 128 or 256 (lr 2.5e-4 or 3e-4, entropy 0.01-0.05, with or
+#   without reward normalisation or a separate critic CNN) the policy collapsed within 30-50k steps to touching
+#   nothing (success 0); with batch 512 or 1024 it did not, and plain PPO (whose minibatches are shuffled steps)
+#   did not either.
 # * n_epochs 8: a full-batch epoch is a single gradient step; 4 of them per rollout learned nothing by 60k.
 # * lr 2.5e-4, entropy 0.01, gamma 0.99, gae_lambda 0.95 (SB3's Atari settings) with one 64-unit layer per head.
 #   The paper's optimiser settings (lr 7e-5, gamma 1.0, entropy 0.1) did not collapse but had not learned by 100k.

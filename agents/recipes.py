@@ -38,7 +38,6 @@ _ALGOS = ("RecurrentPPO",)
 _TOLMAN_KEYS = ("algo", "policy", "policy_kwargs", "env_kwargs", "eval", "rnd", "n_envs", "normalize")
 #: ``batch_size`` value meaning "the whole rollout" (n_steps x n_envs).
 ROLLOUT_BATCH = "rollout"
-_DEFAULT_N_STEPS = 128  # sb3-contrib RecurrentPPO's default
 _NORMALIZE_KEYS = {"norm_obs": False, "norm_reward": True, "clip_reward": 10.0}
 _EVAL_KEYS = {"episodes": 12, "deterministic": False}
 _RND_KEYS = {
@@ -88,6 +87,11 @@ class Recipe:
         """The learner's discount, which the trainer also passes to the env as ``shaping_gamma``."""
         return float(self.hyperparams.get("gamma", 0.99))
 
+    @property
+    def n_steps(self) -> int:
+        """Steps per env per rollout: the recipe's ``n_steps``, else the learner's own default."""
+        return int(self.hyperparams.get("n_steps", _learner_defaults(self.algo)["n_steps"]))
+
     def learner_kwargs(self, n_envs: int) -> dict[str, Any]:
         """RecurrentPPO keyword arguments for a run with ``n_envs`` envs: ``hyperparams`` with ``batch_size:
         rollout`` resolved to ``n_steps * n_envs``.
@@ -98,7 +102,7 @@ class Recipe:
         """
         kwargs = copy.deepcopy(self.hyperparams)
         if kwargs.get("batch_size") == ROLLOUT_BATCH:
-            kwargs["batch_size"] = int(kwargs.get("n_steps", _DEFAULT_N_STEPS)) * int(n_envs)
+            kwargs["batch_size"] = self.n_steps * int(n_envs)
         return kwargs
 
     def resolved_policy_kwargs(self) -> dict[str, Any]:
@@ -154,11 +158,19 @@ def _resolve_classes(kwargs: dict[str, Any]) -> dict[str, Any]:
     return kwargs
 
 
-def _learner_params(algo: str) -> set[str]:
+def _learner_signature(algo: str) -> inspect.Signature:
     from sb3_contrib import RecurrentPPO
 
-    cls = {"RecurrentPPO": RecurrentPPO}[algo]
-    return set(inspect.signature(cls.__init__).parameters) - {"self", "policy", "env", "policy_kwargs"}
+    return inspect.signature({"RecurrentPPO": RecurrentPPO}[algo].__init__)
+
+
+def _learner_params(algo: str) -> set[str]:
+    return set(_learner_signature(algo).parameters) - {"self", "policy", "env", "policy_kwargs"}
+
+
+def _learner_defaults(algo: str) -> dict[str, Any]:
+    return {name: p.default for name, p in _learner_signature(algo).parameters.items()
+            if p.default is not inspect.Parameter.empty}
 
 
 def _merge_defaults(label: str, given: Any, defaults: dict[str, Any], where: str) -> dict[str, Any]:

@@ -484,7 +484,7 @@ def train(config: TrainConfig, *, callbacks: Sequence[BaseCallback] = ()) -> Tra
         run.progress_cb = ProgressCallback(
             cfg.steps, lambda n: f"{schedule.stage_at(n)}:{schedule.mode_at(n)}", enabled=cfg.progress
         )
-        rollout = int(recipe.hyperparams.get("n_steps", 128)) * n_envs
+        rollout = recipe.n_steps * n_envs
         checkpoint_every = cfg.checkpoint_every or max(rollout, cfg.steps // 10)
         eval_every = cfg.steps // 10 if cfg.eval_every is None else cfg.eval_every
         hooks: list[BaseCallback] = [run.schedule_cb]

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import inspect
 import json
 import os
 import signal
@@ -441,6 +442,18 @@ def test_rollout_batch_is_the_whole_rollout_at_any_n_envs(tmp_path: Path, n_envs
     model = RecurrentPPO.load(out / "checkpoints" / f"step_{result.num_timesteps}.zip", device="cpu")
     assert model.batch_size == 32 * n_envs == model.n_steps * model.n_envs
     assert manifest(out)["recipe"]["hyperparams"]["batch_size"] == "rollout"  # as written, beside n_envs
+
+
+def test_rollout_batch_without_n_steps_uses_the_learners_default(tmp_path: Path) -> None:
+    from sb3_contrib import RecurrentPPO
+
+    from tolman.agents.recipes import load_recipe
+
+    path = tmp_path / "r.yaml"
+    path.write_text('"*": {policy: MlpLstmPolicy, batch_size: rollout}\n')
+    recipe = load_recipe(str(path), FAKE)
+    default = inspect.signature(RecurrentPPO.__init__).parameters["n_steps"].default
+    assert recipe.n_steps == default and recipe.learner_kwargs(4)["batch_size"] == 4 * default
 
 
 @pytest.mark.parametrize("batch", ["all", 1, 0, -4, 2.5, True])
