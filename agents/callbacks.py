@@ -1,4 +1,4 @@
-"""SB3 callbacks of the trainer: checkpoints, held-out evaluation, progress, and graceful stop.
+"""SB3 callbacks of the trainer: periodic actions (checkpoints, held-out evaluation), progress, and graceful stop.
 
 Frequencies are in global env steps and read from ``model.num_timesteps``. Checkpoints and evaluations run
 at a rollout's *start*: the previous update has just been applied and no collected data is pending, so a
@@ -7,7 +7,6 @@ checkpoint there resumes without losing or repeating any sample.
 
 from __future__ import annotations
 
-import math
 import time
 from collections.abc import Callable
 from typing import Any
@@ -15,8 +14,8 @@ from typing import Any
 import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.logger import KVWriter
-from stable_baselines3.common.vec_env import VecEnv
 
+from tolman.agents.evaluation import evaluate  # re-exported: the episode runner now lives with evaluation
 from tolman.agents.runfiles import atomic_write_csv
 
 __all__ = ["AtomicCSVWriter", "EveryStepsCallback", "ProgressCallback", "StopFlagCallback", "evaluate"]
@@ -158,47 +157,3 @@ class ProgressCallback(BaseCallback):
             self.bar.close()
             self.bar = None
 
-
-def evaluate(
-    model: Any,
-    venv: VecEnv,
-    episodes: int,
-    *,
-    deterministic: bool = False,
-    seed: int = 0,
-) -> list[dict[str, Any]]:
-    """Run ``episodes`` episodes (rounded up to a multiple of ``venv.num_envs``) of ``model`` on ``venv``.
-
-    Every env runs the same number of episodes, so short (e.g. failed-fast) episodes cannot crowd out long
-    ones. The venv is reseeded each call: every evaluation of a run sees the same episodes. Returns one dict
-    per episode: ``goal`` (``info["goal_index"]``), ``success``, ``length`` and the unshaped ``return``.
-    """
-    n = venv.num_envs
-    per_env = max(1, math.ceil(episodes / n))
-    venv.seed(seed)
-    obs = venv.reset()
-    states = None
-    starts = np.ones((n,), dtype=bool)
-    done_count = np.zeros(n, dtype=int)
-    returns = np.zeros(n)
-    lengths = np.zeros(n, dtype=int)
-    results: list[dict[str, Any]] = []
-    while (done_count < per_env).any():
-        actions, states = model.predict(obs, state=states, episode_start=starts, deterministic=deterministic)
-        obs, _, dones, infos = venv.step(actions)
-        for i in range(n):
-            returns[i] += float(infos[i].get("sparse_reward", 0.0))
-            lengths[i] += 1
-            if dones[i]:
-                if done_count[i] < per_env:
-                    results.append({
-                        "goal": infos[i].get("goal_index"),
-                        "success": bool(infos[i].get("is_success", False)),
-                        "length": int(lengths[i]),
-                        "return": float(returns[i]),
-                    })
-                done_count[i] += 1
-                returns[i] = 0.0
-                lengths[i] = 0
-        starts = dones
-    return results

@@ -1,4 +1,5 @@
-"""The run manifest's provenance fields: package versions, git SHA, hardware."""
+"""``manifest.json``: the schema of a run's manifest (:func:`initial_manifest`) and its provenance fields
+(package versions, git SHA, hardware)."""
 
 from __future__ import annotations
 
@@ -7,11 +8,21 @@ import platform
 import subprocess
 from importlib import metadata
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import torch
 
-__all__ = ["git_info", "hardware_info", "now_iso", "package_versions"]
+if TYPE_CHECKING:
+    from tolman.agents.envs import EvalSplit
+    from tolman.agents.recipes import Recipe
+    from tolman.agents.resume import ResumePoint
+    from tolman.agents.train import TrainConfig
+    from tolman.schedules import Schedule
+
+__all__ = ["MANIFEST_FORMAT", "git_info", "hardware_info", "initial_manifest", "now_iso", "package_versions"]
+
+#: Version of the manifest schema below; bump it when a key changes meaning.
+MANIFEST_FORMAT = 1
 
 _PACKAGES = (
     "tolman", "gymnasium", "pybullet", "stable-baselines3", "sb3-contrib", "torch", "numpy", "opencv-python-headless",
@@ -68,4 +79,74 @@ def hardware_info(device: str) -> dict[str, Any]:
         "gpu": gpu,
         "device": device,
         "platform": platform.platform(),
+    }
+
+
+def initial_manifest(
+    cfg: TrainConfig,
+    *,
+    identity: dict[str, Any],
+    env_id: str,
+    env_kwargs: dict[str, Any],
+    eval_split: EvalSplit,
+    schedule: Schedule,
+    recipe: Recipe,
+    n_envs: int,
+    device: str,
+    point: ResumePoint,
+    session: dict[str, Any],
+) -> dict[str, Any]:
+    """The manifest a session writes before it starts training; the trainer then only updates its live fields.
+
+    Schema (``format`` 1):
+
+    * ``format``, ``run_name`` (the RUN_DIR's name), ``created_at`` (the first session's start, kept on resume);
+    * ``config``: the run's identity (:data:`tolman.agents.resume.IDENTITY`: ``env_id`` as the user gave it, which
+      may be ``module:Id``, ``schedule``, ``seed``, ``steps``, ``recipe``); a resume must match it;
+    * ``env``: ``id`` (the registered id) and ``kwargs``, the final kwargs every training env was built with;
+    * ``eval_env``: ``id``, ``kwargs``, ``split`` (the label in eval.csv) and ``eval_on_training_env`` (true when
+      the env has no held-out split and is evaluated on its training env, which the trainer warns about);
+    * ``schedule``: the ``spec`` as given plus :meth:`Schedule.to_dict` (stages, resolved ``switch_steps``, ...)
+      and ``stage_modes_by_step``: ``[[0, mode0], [T1, mode1], ...]``;
+    * ``ent_before``, ``ent_after``, ``seed``, ``steps``, ``n_envs``, ``vec_env``;
+    * ``recipe``: the resolved recipe (:meth:`Recipe.to_dict`);
+    * ``versions``, ``git``, ``hardware``: provenance (:func:`package_versions`, :func:`git_info`,
+      :func:`hardware_info`);
+    * live fields, updated during the run: ``status`` (``running`` | ``interrupted`` | ``failed`` | ``complete``),
+      ``resumable``, ``num_timesteps``, ``stage_switches`` (``[{"stage", "mode", "step", "env"}]``: the step at
+      which each env began its first episode in that stage), ``steps_per_s``, ``checkpoints`` (file names),
+      ``sessions`` (``[{"started_at", "start_step", "end_step", "steps_per_s"}]``, one per session),
+      ``updated_at``; and, where they apply, ``error`` (status ``failed``), ``interrupted_by`` (the signal),
+      ``finished_at``.
+    """
+    ckpt = point.ckpt
+    return {
+        "format": MANIFEST_FORMAT,
+        "run_name": point.run_dir.name,
+        "config": dict(identity),
+        "env": {"id": env_id, "kwargs": env_kwargs},
+        "eval_env": {"id": eval_split.env_id, "kwargs": {**env_kwargs, **eval_split.kwargs},
+                     "split": eval_split.split, "eval_on_training_env": eval_split.split == "train"},
+        "schedule": {"spec": cfg.schedule, **schedule.to_dict(),
+                     "stage_modes_by_step": [[0, schedule.stages[0]],
+                                             *[[t, m] for t, m in zip(schedule.switch_steps, schedule.stages[1:],
+                                                                      strict=True)]]},
+        "ent_before": cfg.ent_before,
+        "ent_after": cfg.ent_after,
+        "seed": cfg.seed,
+        "steps": cfg.steps,
+        "num_timesteps": point.start,
+        "n_envs": n_envs,
+        "vec_env": cfg.vec_env,
+        "recipe": recipe.to_dict(),
+        "versions": package_versions(),
+        "git": git_info(),
+        "hardware": hardware_info(device),
+        "status": "running",
+        "resumable": True,
+        "stage_switches": list(ckpt.state.get("stage_switches", [])) if ckpt else [],
+        "steps_per_s": None,
+        "checkpoints": point.checkpoints(),
+        "sessions": [*(point.old or {}).get("sessions", []), session],
+        "created_at": (point.old or {}).get("created_at", now_iso()),
     }

@@ -24,39 +24,31 @@ import threading
 import time
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import torch
 from sb3_contrib import RecurrentPPO
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from stable_baselines3.common.logger import Logger
 from stable_baselines3.common.vec_env import VecEnv, VecNormalize
 
-from tolman.agents.callbacks import AtomicCSVWriter, EveryStepsCallback, ProgressCallback, StopFlagCallback, evaluate
-from tolman.agents.checkpoints import Checkpoint, find_valid_checkpoint, list_checkpoints, save_checkpoint
-from tolman.agents.envs import (
-    EvalSplit,
-    check_env_id,
-    cpu_count,
-    eval_split_for,
-    learner_env_kwargs,
-    make_vec_env,
-)
-from tolman.agents.manifest import git_info, hardware_info, now_iso, package_versions
+from tolman.agents.callbacks import AtomicCSVWriter, EveryStepsCallback, ProgressCallback, StopFlagCallback
+from tolman.agents.checkpoints import Checkpoint, save_checkpoint
+from tolman.agents.envs import check_env_id, cpu_count, eval_split_for, learner_env_kwargs, make_vec_env
+from tolman.agents.evaluation import EVAL_COLUMNS, HeldOutEvaluator
+from tolman.agents.manifest import initial_manifest, now_iso
 from tolman.agents.recipes import Recipe, load_recipe
+from tolman.agents.resume import ResumePoint, resume_point, run_identity
 from tolman.agents.rnd import RNDCallback, RNDRewardWrapper
-from tolman.agents.runfiles import atomic_write_csv, atomic_write_json, read_csv
+from tolman.agents.runfiles import atomic_write_json
 from tolman.agents.schedule_callback import RewardScheduleCallback
 from tolman.agents.transition_points import schedule_for_env
 from tolman.schedules import Schedule
 
-__all__ = ["EVAL_COLUMNS", "TrainConfig", "TrainResult", "default_run_dir", "train"]
-
-EVAL_COLUMNS = ("step", "split", "goal", "success_rate", "episode_length", "return", "n_episodes")
-_IDENTITY = ("env_id", "schedule", "seed", "steps", "recipe")
+# EVAL_COLUMNS is re-exported: eval.csv's columns are defined in tolman.agents.evaluation.
+__all__ = ["EVAL_COLUMNS", "TrainConfig", "TrainResult", "build_vec_env_stack", "default_run_dir", "train"]
 
 
 @dataclass
@@ -152,17 +144,14 @@ def _validate(cfg: TrainConfig) -> None:
 
 
 class _Run:
-    """The mutable state of one training session: manifest, eval table, envs, model."""
+    """The mutable state of one training session: manifest, checkpoints, evaluator, model."""
 
-    def __init__(self, cfg: TrainConfig, recipe: Recipe, schedule: Schedule, run_dir: Path) -> None:
+    def __init__(self, cfg: TrainConfig, schedule: Schedule, run_dir: Path, evaluator: HeldOutEvaluator) -> None:
         self.cfg = cfg
-        self.recipe = recipe
         self.schedule = schedule
         self.run_dir = run_dir
+        self.evaluator = evaluator
         self.manifest: dict[str, Any] = {}
-        self.eval_rows: list[dict[str, Any]] = []
-        self.eval_venv: VecEnv | None = None
-        self.eval_split: EvalSplit = eval_split_for(cfg.env_id)
         self.model: Any = None
         self.schedule_cb: RewardScheduleCallback | None = None
         self.progress_cb: ProgressCallback | None = None
@@ -186,15 +175,31 @@ class _Run:
         self.manifest["updated_at"] = now_iso()
         atomic_write_json(self.run_dir / "manifest.json", self.manifest)
 
-    # ----------------------------------------------------------------- checkpoints
+    # ----------------------------------------------------------------- checkpoints and evaluation
     def checkpoint(self, model: Any) -> None:
         if self.last_checkpoint_step == model.num_timesteps:
             return
         with self._paused():
-            self._checkpoint(model)
+            state = {
+                "stage_switches": list(self.schedule_cb.stage_switches) if self.schedule_cb else [],
+                "steps": self.cfg.steps,
+                "schedule": self.schedule.to_dict(),
+            }
+            path = save_checkpoint(
+                model, self.run_dir, state, rnd_state=self.rnd.state_dict() if self.rnd else None,
+                vecnormalize=model.get_vec_normalize_env(),
+            )
+            self.last_checkpoint_step = int(model.num_timesteps)
+            checkpoints = [c for c in self.manifest.get("checkpoints", []) if c != path.name]
+            self.write_manifest(checkpoints=[*checkpoints, path.name])
+
+    def evaluate(self, model: Any) -> None:
+        with self._paused():
+            self.evaluator.evaluate(model)
 
     @contextmanager
     def _paused(self) -> Iterator[None]:
+        """Time spent here is not training time: steps/s leaves it out."""
         t0 = time.perf_counter()
         try:
             yield
@@ -202,94 +207,14 @@ class _Run:
             if self.progress_cb is not None:
                 self.progress_cb.paused_s += time.perf_counter() - t0
 
-    def _checkpoint(self, model: Any) -> None:
-        state = {
-            "stage_switches": list(self.schedule_cb.stage_switches) if self.schedule_cb else [],
-            "steps": self.cfg.steps,
-            "schedule": self.schedule.to_dict(),
-        }
-        vecnormalize = model.get_vec_normalize_env()
-        path = save_checkpoint(
-            model, self.run_dir, state, rnd_state=self.rnd.state_dict() if self.rnd else None,
-            vecnormalize=vecnormalize,
+    def result(self, status: str) -> TrainResult:
+        return TrainResult(
+            run_dir=self.run_dir,
+            status=status,
+            num_timesteps=int(self.model.num_timesteps),
+            steps_per_s=self.manifest.get("steps_per_s"),
+            manifest=dict(self.manifest),
         )
-        self.last_checkpoint_step = int(model.num_timesteps)
-        checkpoints = [c for c in self.manifest.get("checkpoints", []) if c != path.name]
-        self.write_manifest(checkpoints=[*checkpoints, path.name])
-
-    # ----------------------------------------------------------------- evaluation
-    def evaluate(self, model: Any) -> None:
-        step = int(model.num_timesteps)
-        if any(int(r["step"]) == step for r in self.eval_rows):
-            return
-        with self._paused():
-            self._evaluate(model, step)
-
-    def _evaluate(self, model: Any, step: int) -> None:
-        split = self.eval_split
-        if self.eval_venv is None:
-            kwargs = {**self.manifest["env"]["kwargs"], **split.kwargs, "reward": "sparse"}
-            n = min(4, self.eval_episodes)
-            self.eval_venv = make_vec_env(split.env_id, kwargs, n, vec_env="dummy", monitor=False)
-        episodes = self.eval_episodes
-        if split.per_goal:
-            # CrossMaze's eval split cycles goals 0, 1, 2 per env: whole cycles give every goal equal episodes.
-            per_env = 3 * math.ceil(episodes / (3 * self.eval_venv.num_envs))
-            episodes = per_env * self.eval_venv.num_envs
-        results = evaluate(
-            model, self.eval_venv, episodes, deterministic=bool(self.recipe.eval["deterministic"]),
-            seed=self.cfg.seed + 1_000_003,
-        )
-        self.eval_rows.extend(_eval_rows(step, split, results, self._held_out_goal()))
-        atomic_write_csv(self.run_dir / "eval.csv", self.eval_rows, EVAL_COLUMNS)
-
-    def _held_out_goal(self) -> int | None:
-        if not self.eval_split.per_goal or self.eval_venv is None:
-            return None
-        try:
-            return int(self.eval_venv.get_attr("held_out_goal", indices=[0])[0])
-        except (AttributeError, TypeError, ValueError):
-            return None
-
-    @property
-    def eval_episodes(self) -> int:
-        return int(self.cfg.eval_episodes or self.recipe.eval["episodes"])
-
-    def close(self) -> None:
-        if self.eval_venv is not None:
-            self.eval_venv.close()
-            self.eval_venv = None
-
-
-def _summary(step: int, split: str, goal: str, episodes: list[dict[str, Any]]) -> dict[str, Any]:
-    return {
-        "step": step,
-        "split": split,
-        "goal": goal,
-        "success_rate": round(float(np.mean([e["success"] for e in episodes])), 6),
-        "episode_length": round(float(np.mean([e["length"] for e in episodes])), 3),
-        "return": round(float(np.mean([e["return"] for e in episodes])), 6),
-        "n_episodes": len(episodes),
-    }
-
-
-def _eval_rows(step: int, split: EvalSplit, results: list[dict[str, Any]], held_out: int | None) -> list[dict]:
-    """One row per goal (CrossMaze), then ``train`` / ``held_out`` goal groups, then ``all``."""
-    rows = []
-    if split.per_goal:
-        goals = sorted({int(e["goal"]) for e in results if e["goal"] is not None})
-        for goal in goals:
-            rows.append(_summary(step, split.split, str(goal), [e for e in results if e["goal"] == goal]))
-        if held_out is not None:
-            trained = [e for e in results if e["goal"] != held_out]
-            unseen = [e for e in results if e["goal"] == held_out]
-            if trained:
-                rows.append(_summary(step, split.split, "train", trained))
-            if unseen:
-                rows.append(_summary(step, split.split, "held_out", unseen))
-    rows.append(_summary(step, split.split, "all", results))
-    return rows
-
 
 # ---------------------------------------------------------------------------------------------- signals
 
@@ -317,43 +242,150 @@ def _stop_on_signals() -> Iterator[dict[str, str | None]]:
             signal.signal(sig, old)
 
 
-# ---------------------------------------------------------------------------------------------- train
+# ---------------------------------------------------------------------------------------------- steps of train()
 
 
-def _read_manifest(path: Path) -> dict[str, Any] | None:
-    import json
+def _device(requested: str) -> str:
+    if requested == "auto":
+        return "cuda" if torch.cuda.is_available() else "cpu"
+    return requested
 
-    if not path.is_file():
-        return None
+
+def _begin_session(
+    cfg: TrainConfig, env_id: str, env_kwargs: dict[str, Any], recipe: Recipe, schedule: Schedule,
+    point: ResumePoint, device: str,
+) -> _Run:
+    """The session's run state, with the initial manifest written (status ``running``)."""
+    split = eval_split_for(env_id)
+    if split.split == "train":
+        print(f"tolman: warning: {env_id} has no held-out eval split; evaluating on the training env "
+              "(recorded as eval_env.eval_on_training_env in the manifest)", file=sys.stderr)
+    evaluator = HeldOutEvaluator(
+        split, env_kwargs, episodes=int(cfg.eval_episodes or recipe.eval["episodes"]),
+        deterministic=bool(recipe.eval["deterministic"]), seed=cfg.seed + 1_000_003,
+        csv_path=point.run_dir / "eval.csv", rows=point.eval_rows(),
+    )
+    run = _Run(cfg, schedule, point.run_dir, evaluator)
+    run.session = {"started_at": now_iso(), "start_step": point.start, "end_step": point.start, "steps_per_s": None}
+    n_envs = int(point.old["n_envs"]) if point.old is not None else int(cfg.n_envs or recipe.n_envs or cpu_count())
+    run.manifest = initial_manifest(
+        cfg, identity=run_identity(cfg), env_id=env_id, env_kwargs=env_kwargs, eval_split=split, schedule=schedule,
+        recipe=recipe, n_envs=n_envs, device=device, point=point, session=run.session,
+    )
+    run.write_manifest()
+    return run
+
+
+def build_vec_env_stack(
+    run: _Run, env_id: str, env_kwargs: dict[str, Any], recipe: Recipe, point: ResumePoint,
+) -> VecEnv:
+    """The training VecEnv, innermost first: the envs (each in an UnshapedMonitor) → RND bonus → VecNormalize.
+
+    This is the place to add a wrapper. The envs are built in the mode the schedule is in at the resume step
+    (RewardScheduleCallback's first-episode contract); wrapper state (RND, VecNormalize statistics) is restored
+    from the checkpoint.
+    """
+    cfg, schedule, ckpt = run.cfg, run.schedule, point.ckpt
+    if schedule.intrinsic not in (None, "rnd"):
+        raise ValueError(f"schedule {cfg.schedule!r} asks for unknown intrinsic reward {schedule.intrinsic!r}")
+    venv = make_vec_env(env_id, {**env_kwargs, "reward": schedule.mode_at(point.start)},
+                        int(run.manifest["n_envs"]), vec_env=cfg.vec_env, start_method=cfg.start_method)
     try:
-        return json.loads(path.read_text())
-    except (OSError, ValueError) as exc:
-        raise ValueError(f"cannot read {path}: {exc}") from None
+        if schedule.intrinsic == "rnd":
+            run.rnd = RNDRewardWrapper(venv, seed=cfg.seed, **dict(recipe.rnd))
+            if ckpt is not None and ckpt.rnd_state is not None:
+                run.rnd.load_state_dict(ckpt.rnd_state)
+            venv = run.rnd
+        if recipe.normalize is not None:
+            # Below the model, above RND and the Monitors: the learner sees normalised rewards, the logs do not.
+            if ckpt is not None and ckpt.vecnormalize is not None:
+                ckpt.vecnormalize.set_venv(venv)
+                venv = ckpt.vecnormalize
+            else:
+                venv = VecNormalize(venv, gamma=recipe.gamma, **recipe.normalize)
+    except BaseException:
+        venv.close()
+        raise
+    return venv
 
 
-def _check_same_run(old: dict[str, Any], identity: dict[str, Any], run_dir: Path) -> None:
-    for key in _IDENTITY:
-        if old.get("config", {}).get(key) != identity[key]:
-            raise ValueError(
-                f"{run_dir} holds a run with {key}={old.get('config', {}).get(key)!r}, not {identity[key]!r}; "
-                "resume it with the same arguments or choose another --out"
-            )
-
-
-def _build_model(run: _Run, venv: VecEnv, ckpt: Checkpoint | None, device: str) -> Any:
-    recipe, cfg = run.recipe, run.cfg
+def _build_model(run: _Run, venv: VecEnv, recipe: Recipe, ckpt: Checkpoint | None, device: str) -> Any:
+    cfg = run.cfg
     if ckpt is None:
-        return RecurrentPPO(
+        model = RecurrentPPO(
             recipe.policy, venv, seed=cfg.seed, device=device, verbose=0,
             policy_kwargs=recipe.resolved_policy_kwargs(), **recipe.learner_kwargs(venv.num_envs),
         )
-    model = RecurrentPPO.load(ckpt.path, env=venv, device=device)
-    # The saved _last_obs belongs to the old processes' episodes; None makes learn() reset the new envs
-    # (in the mode the schedule is in at this step) and zero the LSTM state.
-    model._last_obs = None
-    # Fresh episodes after a resume, not a replay of the ones the run already saw.
-    model.set_random_seed(cfg.seed + ckpt.step)
+    else:
+        model = RecurrentPPO.load(ckpt.path, env=venv, device=device)
+        # The saved _last_obs belongs to the old processes' episodes; None makes learn() reset the new envs
+        # (in the mode the schedule is in at this step) and zero the LSTM state.
+        model._last_obs = None
+        # Fresh episodes after a resume, not a replay of the ones the run already saw.
+        model.set_random_seed(cfg.seed + ckpt.step)
+        run.last_checkpoint_step = ckpt.step
+    run.model = model
     return model
+
+
+def _attach_logger(model: Any, run_dir: Path, progress_rows: list[dict[str, Any]]) -> None:
+    """progress.csv (continued from the resume point) and, when tensorboard is installed, its event files."""
+    formats: list[Any] = [AtomicCSVWriter(run_dir / "progress.csv", progress_rows)]
+    if importlib.util.find_spec("tensorboard") is not None:  # optional dependency
+        from stable_baselines3.common.logger import TensorBoardOutputFormat
+
+        formats.append(TensorBoardOutputFormat(str(run_dir / "tensorboard")))
+    model.set_logger(Logger(folder=str(run_dir), output_formats=formats))
+
+
+def _callbacks(run: _Run, recipe: Recipe, point: ResumePoint, extra: Sequence[BaseCallback]) -> list[BaseCallback]:
+    """The trainer's hooks, in order: reward schedule, RND, checkpoints, evaluation, progress, then ``extra``."""
+    cfg, schedule = run.cfg, run.schedule
+    run.schedule_cb = RewardScheduleCallback(
+        schedule, stage_switches=run.manifest["stage_switches"], ent_before=cfg.ent_before, ent_after=cfg.ent_after,
+    )
+    run.progress_cb = ProgressCallback(
+        cfg.steps, lambda n: f"{schedule.stage_at(n)}:{schedule.mode_at(n)}", enabled=cfg.progress
+    )
+    rollout = recipe.n_steps * int(run.manifest["n_envs"])
+    checkpoint_every = cfg.checkpoint_every or max(rollout, cfg.steps // 10)
+    eval_every = cfg.steps // 10 if cfg.eval_every is None else cfg.eval_every
+    hooks: list[BaseCallback] = [run.schedule_cb]
+    if run.rnd is not None:
+        hooks.append(RNDCallback(run.rnd))
+    hooks.append(EveryStepsCallback(checkpoint_every, run.checkpoint))
+    if eval_every > 0:
+        fresh_eval = not run.evaluator.has_step(point.start)
+        hooks.append(EveryStepsCallback(max(eval_every, 1), run.evaluate, at_start=fresh_eval))
+    hooks.append(run.progress_cb)
+    hooks.extend(extra)
+    return hooks
+
+
+def _learn(run: _Run, hooks: list[BaseCallback], rollout: int, resumed: bool) -> TrainResult:
+    """Train to the budget (or to a stop signal), then the final evaluation and checkpoint."""
+    cfg, model = run.cfg, run.model
+    with _stop_on_signals() as stop:
+        hooks = [*hooks, StopFlagCallback(lambda: stop["signal"] is not None)]
+        remaining = max(cfg.steps - model.num_timesteps, 0)
+        if remaining > 0:
+            model.learn(
+                total_timesteps=remaining, callback=CallbackList(hooks), reset_num_timesteps=not resumed,
+                log_interval=max(1, min(2048, cfg.steps // 20) // rollout), progress_bar=False,
+            )
+        if stop["signal"] is not None:
+            run.checkpoint(model)
+            run.write_manifest(status="interrupted", resumable=True, interrupted_by=stop["signal"])
+            print(f"tolman: stopped by {stop['signal']} at step {model.num_timesteps}; checkpoint written, "
+                  f"continue with --resume", file=sys.stderr)
+            return run.result("interrupted")
+    run.evaluate(model)
+    run.checkpoint(model)
+    run.write_manifest(status="complete", resumable=False, finished_at=now_iso())
+    return run.result("complete")
+
+
+# ---------------------------------------------------------------------------------------------- train
 
 
 def train(config: TrainConfig, *, callbacks: Sequence[BaseCallback] = ()) -> TrainResult:
@@ -366,179 +398,36 @@ def train(config: TrainConfig, *, callbacks: Sequence[BaseCallback] = ()) -> Tra
     """
     cfg = config
     _validate(cfg)
-    check_env_id(cfg.env_id)
-    recipe = load_recipe(cfg.recipe, cfg.env_id)
-    schedule = schedule_for_env(cfg.schedule, cfg.env_id, cfg.steps)
+    env_id = check_env_id(cfg.env_id) or cfg.env_id  # the registered id; cfg.env_id may be "module:Id"
+    recipe = load_recipe(cfg.recipe, env_id)
+    schedule = schedule_for_env(cfg.schedule, env_id, cfg.steps)
     run_dir = Path(cfg.out) if cfg.out is not None else default_run_dir(cfg.env_id, cfg.schedule, cfg.seed)
-    identity = {"env_id": cfg.env_id, "schedule": cfg.schedule, "seed": cfg.seed, "steps": cfg.steps,
-                "recipe": cfg.recipe}
+    env_kwargs = learner_env_kwargs(env_id, recipe.gamma, recipe.env_kwargs, cfg.env_kwargs)
 
-    old = _read_manifest(run_dir / "manifest.json")
-    if old is not None:
-        if old.get("status") == "complete":
-            print(f"tolman: {run_dir} is already complete at step {old.get('num_timesteps')}; not re-running",
-                  file=sys.stderr)
-            return TrainResult(run_dir, "complete", int(old.get("num_timesteps", 0)), old.get("steps_per_s"), old)
-        if not cfg.resume:
-            raise ValueError(
-                f"{run_dir} already holds a run (status {old.get('status')!r}); pass --resume to continue it "
-                "or choose another --out"
-            )
-        _check_same_run(old, identity, run_dir)
-        if cfg.n_envs is not None and cfg.n_envs != old.get("n_envs"):
-            raise ValueError(f"{run_dir} was trained with n_envs={old.get('n_envs')}; resume needs the same")
-    elif run_dir.exists() and any(run_dir.iterdir()) and not cfg.resume:
-        raise ValueError(f"{run_dir} exists and is not empty but has no manifest.json; choose another --out")
-
-    ckpt = find_valid_checkpoint(run_dir) if old is not None else None
-    if old is not None and ckpt is None:
-        print(f"tolman: warning: no valid checkpoint in {run_dir}; restarting from step 0", file=sys.stderr)
-    start = ckpt.step if ckpt else 0
-    for step, path in list_checkpoints(run_dir) if old is not None else ():
-        if step > start:  # newer than the newest valid one, so unreadable: keep it for inspection, out of the way
-            path.rename(path.with_name(path.name + ".corrupt"))
-    n_envs = int(old["n_envs"]) if old is not None else int(cfg.n_envs or recipe.n_envs or cpu_count())
+    point = resume_point(run_dir, run_identity(cfg), resume=cfg.resume, n_envs=cfg.n_envs)
+    if point.complete:
+        old = point.old or {}
+        print(f"tolman: {run_dir} is already complete at step {old.get('num_timesteps')}; not re-running",
+              file=sys.stderr)
+        return TrainResult(run_dir, "complete", int(old.get("num_timesteps", 0)), old.get("steps_per_s"), old)
     torch.set_num_threads(cfg.torch_threads or 1)
-    device = "cuda" if cfg.device == "auto" and torch.cuda.is_available() else cfg.device
-    device = "cpu" if device == "auto" else device
-
-    env_kwargs = learner_env_kwargs(cfg.env_id, recipe.gamma, recipe.env_kwargs, cfg.env_kwargs)
+    device = _device(cfg.device)
     run_dir.mkdir(parents=True, exist_ok=True)
-    run = _Run(cfg, recipe, schedule, run_dir)
-    # Timelines are rewound to the checkpoint: rows after it belong to a future that did not happen.
-    run.eval_rows = [r for r in read_csv(run_dir / "eval.csv") if int(r["step"]) <= start] if old else []
-    progress_rows = [r for r in read_csv(run_dir / "progress.csv")
-                     if int(float(r.get("time/total_timesteps") or 0)) <= start] if old else []
-
-    sessions = list(old.get("sessions", [])) if old else []
-    run.session = {"started_at": now_iso(), "start_step": start, "end_step": start, "steps_per_s": None}
-    sessions.append(run.session)
-    split = run.eval_split
-    run.manifest = {
-        "format": 1,
-        "run_name": run_dir.name,
-        "config": identity,
-        "env": {"id": cfg.env_id, "kwargs": env_kwargs},
-        "eval_env": {"id": split.env_id, "kwargs": {**env_kwargs, **split.kwargs}, "split": split.split},
-        "schedule": {"spec": cfg.schedule, **schedule.to_dict(),
-                     "stage_modes_by_step": [[0, schedule.stages[0]],
-                                             *[[t, m] for t, m in zip(schedule.switch_steps, schedule.stages[1:],
-                                                                      strict=True)]]},
-        "ent_before": cfg.ent_before,
-        "ent_after": cfg.ent_after,
-        "seed": cfg.seed,
-        "steps": cfg.steps,
-        "num_timesteps": start,
-        "n_envs": n_envs,
-        "vec_env": cfg.vec_env,
-        "recipe": recipe.to_dict(),
-        "versions": package_versions(),
-        "git": git_info(),
-        "hardware": hardware_info(device),
-        "status": "running",
-        "resumable": True,
-        "stage_switches": list(ckpt.state.get("stage_switches", [])) if ckpt else [],
-        "steps_per_s": None,
-        "checkpoints": [c for c in (old or {}).get("checkpoints", []) if ckpt and
-                        int(c.removeprefix("step_").removesuffix(".zip")) <= start],
-        "sessions": sessions,
-        "created_at": (old or {}).get("created_at", now_iso()),
-    }
-    run.write_manifest()
+    run = _begin_session(cfg, env_id, env_kwargs, recipe, schedule, point, device)
 
     venv: VecEnv | None = None
     try:
-        venv = make_vec_env(cfg.env_id, {**env_kwargs, "reward": schedule.mode_at(start)}, n_envs,
-                            vec_env=cfg.vec_env, start_method=cfg.start_method)
-        if schedule.intrinsic == "rnd":
-            rnd_settings = {k: v for k, v in recipe.rnd.items()}
-            run.rnd = RNDRewardWrapper(venv, seed=cfg.seed, **rnd_settings)
-            if ckpt is not None and ckpt.rnd_state is not None:
-                run.rnd.load_state_dict(ckpt.rnd_state)
-            venv = run.rnd
-        elif schedule.intrinsic is not None:
-            raise ValueError(f"schedule {cfg.schedule!r} asks for unknown intrinsic reward {schedule.intrinsic!r}")
-        if recipe.normalize is not None:
-            # Below the model, above RND and the Monitors: the learner sees normalised rewards, the logs do not.
-            if ckpt is not None and ckpt.vecnormalize is not None:
-                ckpt.vecnormalize.set_venv(venv)
-                venv = ckpt.vecnormalize
-            else:
-                venv = VecNormalize(venv, gamma=recipe.gamma, **recipe.normalize)
-        model = _build_model(run, venv, ckpt, device)
-        run.model = model
-        if ckpt is not None:
-            run.last_checkpoint_step = ckpt.step
-        writer = AtomicCSVWriter(run_dir / "progress.csv", progress_rows)
-        formats: list[Any] = [writer]
-        if importlib.util.find_spec("tensorboard") is not None:  # optional dependency
-            from stable_baselines3.common.logger import TensorBoardOutputFormat
-
-            formats.append(TensorBoardOutputFormat(str(run_dir / "tensorboard")))
-        model.set_logger(Logger(folder=str(run_dir), output_formats=formats))
-
-        run.schedule_cb = RewardScheduleCallback(
-            schedule, stage_switches=run.manifest["stage_switches"], ent_before=cfg.ent_before,
-            ent_after=cfg.ent_after,
-        )
-        run.progress_cb = ProgressCallback(
-            cfg.steps, lambda n: f"{schedule.stage_at(n)}:{schedule.mode_at(n)}", enabled=cfg.progress
-        )
-        rollout = recipe.n_steps * n_envs
-        checkpoint_every = cfg.checkpoint_every or max(rollout, cfg.steps // 10)
-        eval_every = cfg.steps // 10 if cfg.eval_every is None else cfg.eval_every
-        hooks: list[BaseCallback] = [run.schedule_cb]
-        if run.rnd is not None:
-            hooks.append(RNDCallback(run.rnd))
-        hooks.append(EveryStepsCallback(checkpoint_every, run.checkpoint))
-        if eval_every > 0:
-            fresh_eval = not any(int(r["step"]) == start for r in run.eval_rows)
-            hooks.append(EveryStepsCallback(max(eval_every, 1), run.evaluate, at_start=fresh_eval))
-        hooks.append(run.progress_cb)
-        hooks.extend(callbacks)
-
-        with _stop_on_signals() as stop:
-            hooks.append(StopFlagCallback(lambda: stop["signal"] is not None))
-            remaining = max(cfg.steps - model.num_timesteps, 0)
-            if remaining > 0:
-                model.learn(
-                    total_timesteps=remaining, callback=CallbackList(hooks),
-                    reset_num_timesteps=ckpt is None, log_interval=max(1, min(2048, cfg.steps // 20) // rollout),
-                    progress_bar=False,
-                )
-            if stop["signal"] is not None:
-                run.checkpoint(model)
-                run.write_manifest(status="interrupted", resumable=True, interrupted_by=stop["signal"])
-                print(f"tolman: stopped by {stop['signal']} at step {model.num_timesteps}; checkpoint written, "
-                      f"continue with --resume", file=sys.stderr)
-                return _result(run, "interrupted")
-        run.evaluate(model)
-        run.checkpoint(model)
-        run.write_manifest(status="complete", resumable=False, finished_at=now_iso())
-        return _result(run, "complete")
+        venv = build_vec_env_stack(run, env_id, env_kwargs, recipe, point)
+        model = _build_model(run, venv, recipe, point.ckpt, device)
+        _attach_logger(model, run_dir, point.progress_rows())
+        hooks = _callbacks(run, recipe, point, callbacks)
+        return _learn(run, hooks, rollout=recipe.n_steps * venv.num_envs, resumed=point.ckpt is not None)
     except BaseException as exc:
         # Anything that ends the run here (a bug, an env crash, a second Ctrl-C) leaves a manifest that says so;
         # earlier checkpoints stay valid, so the run can still be resumed.
         run.write_manifest(status="failed", resumable=True, error=f"{type(exc).__name__}: {exc}"[:2000])
         raise
     finally:
-        run.close()
+        run.evaluator.close()
         if venv is not None:
             venv.close()
-
-
-def _result(run: _Run, status: str) -> TrainResult:
-    return TrainResult(
-        run_dir=run.run_dir,
-        status=status,
-        num_timesteps=int(run.model.num_timesteps),
-        steps_per_s=run.manifest.get("steps_per_s"),
-        manifest=dict(run.manifest),
-    )
-
-
-def config_dict(cfg: TrainConfig) -> dict[str, Any]:
-    """JSON-ready form of a config (Paths as strings)."""
-    data = asdict(cfg)
-    data["out"] = str(cfg.out) if cfg.out is not None else None
-    return data

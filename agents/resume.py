@@ -1,0 +1,129 @@
+"""The resume decision: where a training session starts in its RUN_DIR.
+
+A RUN_DIR is fresh, complete (never re-run), or resumable from its newest *valid* checkpoint. Checkpoints newer
+than that one are unreadable; they are renamed ``*.corrupt`` (kept for inspection, never picked up again). The
+run's CSV timelines are rewound to the resume step: rows after it belong to a future that did not happen.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from tolman.agents.checkpoints import Checkpoint, find_valid_checkpoint, list_checkpoints
+from tolman.agents.runfiles import read_csv
+
+__all__ = ["IDENTITY", "ResumePoint", "read_manifest", "resume_point", "run_identity"]
+
+#: Config keys that make a RUN_DIR one run: resuming with any other value would splice two runs together.
+IDENTITY = ("env_id", "schedule", "seed", "steps", "recipe")
+
+
+def run_identity(config: Any) -> dict[str, Any]:
+    """The :data:`IDENTITY` values of a :class:`~tolman.agents.train.TrainConfig` (as the user gave them)."""
+    return {key: getattr(config, key) for key in IDENTITY}
+
+
+@dataclass(frozen=True)
+class ResumePoint:
+    """Where this session starts.
+
+    :ivar run_dir: the RUN_DIR.
+    :ivar old: the manifest of the earlier sessions; None for a fresh run.
+    :ivar ckpt: the checkpoint to continue from; None starts at step 0.
+    """
+
+    run_dir: Path
+    old: dict[str, Any] | None
+    ckpt: Checkpoint | None
+
+    @property
+    def start(self) -> int:
+        """``num_timesteps`` this session starts at."""
+        return self.ckpt.step if self.ckpt is not None else 0
+
+    @property
+    def complete(self) -> bool:
+        """The run already finished: nothing to train."""
+        return self.old is not None and self.old.get("status") == "complete"
+
+    def eval_rows(self) -> list[dict[str, Any]]:
+        """Earlier sessions' ``eval.csv`` rows up to the resume step."""
+        if self.old is None:
+            return []
+        return [r for r in read_csv(self.run_dir / "eval.csv") if int(r["step"]) <= self.start]
+
+    def progress_rows(self) -> list[dict[str, Any]]:
+        """Earlier sessions' ``progress.csv`` rows up to the resume step."""
+        if self.old is None:
+            return []
+        return [r for r in read_csv(self.run_dir / "progress.csv")
+                if int(float(r.get("time/total_timesteps") or 0)) <= self.start]
+
+    def checkpoints(self) -> list[str]:
+        """The manifest's checkpoint names that are still part of the timeline."""
+        if self.ckpt is None:
+            return []
+        return [c for c in (self.old or {}).get("checkpoints", [])
+                if int(c.removeprefix("step_").removesuffix(".zip")) <= self.start]
+
+
+def read_manifest(path: Path) -> dict[str, Any] | None:
+    """The manifest at ``path``; None if there is none.
+
+    :raises ValueError: it exists but does not read as JSON.
+    """
+    if not path.is_file():
+        return None
+    try:
+        return json.loads(path.read_text())
+    except (OSError, ValueError) as exc:
+        raise ValueError(f"cannot read {path}: {exc}") from None
+
+
+def _check_same_run(old: dict[str, Any], identity: dict[str, Any], run_dir: Path) -> None:
+    for key in IDENTITY:
+        if old.get("config", {}).get(key) != identity[key]:
+            raise ValueError(
+                f"{run_dir} holds a run with {key}={old.get('config', {}).get(key)!r}, not {identity[key]!r}; "
+                "resume it with the same arguments or choose another --out"
+            )
+
+
+def resume_point(run_dir: Path, identity: dict[str, Any], *, resume: bool, n_envs: int | None) -> ResumePoint:
+    """Decide where the session starts, and set aside checkpoints newer than the newest valid one.
+
+    :param identity: the :data:`IDENTITY` values of the requested run.
+    :param resume: the user asked to continue an existing run.
+    :param n_envs: the requested ``n_envs`` (None: whatever the run has).
+    :raises ValueError: the RUN_DIR holds another run, an existing run without ``resume``, a different
+        ``n_envs``, or files but no manifest.
+    """
+    old = read_manifest(run_dir / "manifest.json")
+    if old is not None:
+        if old.get("status") == "complete":
+            return ResumePoint(run_dir, old, None)
+        if not resume:
+            raise ValueError(
+                f"{run_dir} already holds a run (status {old.get('status')!r}); pass --resume to continue it "
+                "or choose another --out"
+            )
+        _check_same_run(old, identity, run_dir)
+        if n_envs is not None and n_envs != old.get("n_envs"):
+            raise ValueError(f"{run_dir} was trained with n_envs={old.get('n_envs')}; resume needs the same")
+    elif run_dir.exists() and any(run_dir.iterdir()) and not resume:
+        raise ValueError(f"{run_dir} exists and is not empty but has no manifest.json; choose another --out")
+
+    if old is None:
+        return ResumePoint(run_dir, None, None)
+    ckpt = find_valid_checkpoint(run_dir)
+    if ckpt is None:
+        print(f"tolman: warning: no valid checkpoint in {run_dir}; restarting from step 0", file=sys.stderr)
+    start = ckpt.step if ckpt else 0
+    for step, path in list_checkpoints(run_dir):
+        if step > start:  # newer than the newest valid one, so unreadable: keep it for inspection, out of the way
+            path.rename(path.with_name(path.name + ".corrupt"))
+    return ResumePoint(run_dir, old, ckpt)
