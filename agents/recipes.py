@@ -13,7 +13,11 @@ code; ``--recipe PATH.yaml`` takes any file of the same shape. A section holds
 * tolman keys: ``env_kwargs`` (e.g. frame size), ``eval`` (``episodes``, ``deterministic``),
   ``rnd`` (the intrinsic-reward settings of :mod:`tolman.agents.rnd`, used by the ``rnd`` schedule) and
   ``n_envs`` (optional; the trainer defaults to the CPU count), ``normalize`` (optional VecNormalize settings;
-  reward normalisation keeps PPO's value targets O(1) when the task pays +10).
+  reward normalisation keeps PPO's value targets O(1) when the task pays +10), ``minibatch`` (optional:
+  shuffled whole-sequence minibatches, e.g. ``{sequences: chunks, length: 32, count: 4}`` with ``count`` the
+  minibatches per epoch; it replaces ``batch_size`` and makes the learner ``SequencePPO``, see
+  :mod:`tolman.agents.sequence_buffer`), ``threads`` (torch threads, ``{rollout: 1, update: all}`` by default;
+  see :mod:`tolman.agents.threads`).
 
 YAML merge keys (``<<: *maze``) share values between sections. A ``"*"`` section, if present, is the
 fallback for env ids without their own section (used by test fakes).
@@ -35,11 +39,14 @@ __all__ = ["BUILTIN_RECIPES", "ROLLOUT_BATCH", "Recipe", "load_recipe", "recipe_
 #: Built-in recipe names -> YAML file next to this module.
 BUILTIN_RECIPES: dict[str, str] = {"default": "default.yaml", "paper": "paper.yaml"}
 _ALGOS = ("RecurrentPPO",)
-_TOLMAN_KEYS = ("algo", "policy", "policy_kwargs", "env_kwargs", "eval", "rnd", "n_envs", "normalize")
+_TOLMAN_KEYS = ("algo", "policy", "policy_kwargs", "env_kwargs", "eval", "rnd", "n_envs", "normalize", "minibatch",
+                "threads")
 #: ``batch_size`` value meaning "the whole rollout" (n_steps x n_envs).
 ROLLOUT_BATCH = "rollout"
 _NORMALIZE_KEYS = {"norm_obs": False, "norm_reward": True, "clip_reward": 10.0}
 _EVAL_KEYS = {"episodes": 12, "deterministic": False}
+#: Torch threads while env workers step (rollout) and while they idle (update). Measured: see tolman.agents.threads.
+_THREADS_KEYS = {"rollout": 1, "update": "all"}
 _RND_KEYS = {
     "coef": 0.5,
     "gamma": 0.99,
@@ -66,6 +73,9 @@ class Recipe:
     :ivar rnd: RND settings (``coef`` and the predictor's training settings).
     :ivar n_envs: parallel envs, or None for the CPU count.
     :ivar normalize: VecNormalize settings (``norm_obs``, ``norm_reward``, ``clip_reward``), or None for none.
+    :ivar minibatch: shuffled whole-sequence minibatches (a validated ``MinibatchSpec`` mapping), or None for
+        sb3-contrib's own minibatches (``batch_size``).
+    :ivar threads: torch threads ``{"rollout": n, "update": n | "all"}`` as written; see :meth:`torch_threads`.
     :ivar source: the YAML file the section came from.
     """
 
@@ -80,6 +90,8 @@ class Recipe:
     rnd: dict[str, Any] = field(default_factory=lambda: dict(_RND_KEYS))
     n_envs: int | None = None
     normalize: dict[str, Any] | None = None
+    minibatch: dict[str, Any] | None = None
+    threads: dict[str, Any] = field(default_factory=lambda: dict(_THREADS_KEYS))
     source: str = ""
 
     @property
@@ -103,7 +115,31 @@ class Recipe:
         kwargs = copy.deepcopy(self.hyperparams)
         if kwargs.get("batch_size") == ROLLOUT_BATCH:
             kwargs["batch_size"] = self.n_steps * int(n_envs)
+        if self.minibatch is not None:
+            from tolman.agents.sequence_buffer import MinibatchSpec
+
+            spec = MinibatchSpec.parse(self.minibatch)
+            spec.check_fits(self.n_steps, int(n_envs))  # before the envs start, not at the first update
+            kwargs["minibatch"] = spec.to_dict()
         return kwargs
+
+    def algo_class(self) -> type:
+        """The learner class for :meth:`learner_kwargs`: sb3-contrib's ``RecurrentPPO``, or
+        :class:`~tolman.agents.sequence_ppo.SequencePPO` (its subclass) when the recipe sets ``minibatch``. Load a
+        checkpoint with the same class, ``recipe.algo_class().load(path, ...)``, so its minibatches come back too."""
+        if self.minibatch is not None:
+            from tolman.agents.sequence_ppo import SequencePPO
+
+            return SequencePPO
+        from sb3_contrib import RecurrentPPO
+
+        return RecurrentPPO
+
+    def torch_threads(self) -> dict[str, int]:
+        """``{"rollout_threads": R, "update_threads": U}`` on this machine (``"all"`` is the CPU count), the
+        arguments of :class:`~tolman.agents.threads.ThreadSwitch` and the manifest's record of them."""
+        return {"rollout_threads": _resolve_threads(self.threads["rollout"], "threads.rollout"),
+                "update_threads": _resolve_threads(self.threads["update"], "threads.update")}
 
     def resolved_policy_kwargs(self) -> dict[str, Any]:
         """``policy_kwargs`` with every ``*_class`` string replaced by the class it names."""
@@ -124,6 +160,8 @@ class Recipe:
             "rnd": dict(self.rnd),
             "n_envs": self.n_envs,
             "normalize": dict(self.normalize) if self.normalize is not None else None,
+            "minibatch": dict(self.minibatch) if self.minibatch is not None else None,
+            "threads": dict(self.threads),
         }
 
 
@@ -173,6 +211,12 @@ def _learner_defaults(algo: str) -> dict[str, Any]:
             if p.default is not inspect.Parameter.empty}
 
 
+def _resolve_threads(value: Any, name: str) -> int:
+    from tolman.agents.threads import resolve_threads  # imports torch: only once a recipe is loaded
+
+    return resolve_threads(value, name)
+
+
 def _merge_defaults(label: str, given: Any, defaults: dict[str, Any], where: str) -> dict[str, Any]:
     if given is None:
         return dict(defaults)
@@ -218,6 +262,17 @@ def load_recipe(name_or_path: str, env_id: str) -> Recipe:
     if batch is not None and batch != ROLLOUT_BATCH and (isinstance(batch, bool) or not isinstance(batch, int)
                                                         or batch < 2):
         raise ValueError(f"{where}: batch_size must be an int >= 2 or {ROLLOUT_BATCH!r}, got {batch!r}")
+    minibatch = section.get("minibatch")
+    if minibatch is not None:
+        from tolman.agents.sequence_buffer import MinibatchSpec
+
+        minibatch = MinibatchSpec.parse(minibatch, f"{where}: minibatch").to_dict()
+        if "batch_size" in hyperparams:
+            raise ValueError(f"{where}: minibatch replaces batch_size (sb3-contrib's contiguous slices); "
+                             "set only one of them")
+    threads = _merge_defaults("threads", section.get("threads"), _THREADS_KEYS, where)
+    for phase, value in threads.items():
+        _resolve_threads(value, f"{where}: threads.{phase}")
     for key in ("seed", "device", "verbose", "tensorboard_log", "_init_setup_model"):
         if key in hyperparams:
             raise ValueError(f"{where}: {key!r} is set by the trainer, not the recipe")
@@ -245,6 +300,8 @@ def load_recipe(name_or_path: str, env_id: str) -> Recipe:
         n_envs=n_envs,
         normalize=(_merge_defaults("normalize", section["normalize"], _NORMALIZE_KEYS, where)
                    if section.get("normalize") is not None else None),
+        minibatch=minibatch,
+        threads=threads,
         source=str(path),
     )
     recipe.resolved_policy_kwargs()  # fail now on a bad class reference, not after the envs spawned
