@@ -14,7 +14,9 @@
 #   10M-frame budget is beyond a CPU session.
 # * torch runs one intra-op thread (the trainer's default): see TrainConfig.torch_threads.
 
-Tolman/CrossMaze-v0: &maze
+# Sections are env families (each MazeSpec's `family`): `maze` = CrossMaze and Playroom, `room` = the rooms.
+# A section named by an env id would take precedence over its family's; `"*"` is the fallback for any other family.
+maze: &maze
   algo: RecurrentPPO
   policy: CnnLstmPolicy
   n_steps: 128
@@ -41,9 +43,6 @@ Tolman/CrossMaze-v0: &maze
   eval: {episodes: 12, deterministic: false}
   rnd: {coef: 0.5}
 
-Tolman/Playroom-v0:
-  <<: *maze
-
 # Rooms. Measured on RoomSeen, seed 0 (README, "Learning per step"):
 # * batch_size: rollout (see the header). With batch 128 or 256 (lr 2.5e-4 or 3e-4, entropy 0.01-0.05, with or
 #   without reward normalisation or a separate critic CNN) the policy collapsed within 30-50k steps to touching
@@ -52,7 +51,7 @@ Tolman/Playroom-v0:
 # * n_epochs 8: a full-batch epoch is a single gradient step; 4 of them per rollout learned nothing by 60k.
 # * lr 2.5e-4, entropy 0.01, gamma 0.99, gae_lambda 0.95 (SB3's Atari settings) with one 64-unit layer per head.
 #   The paper's optimiser settings (lr 7e-5, gamma 1.0, entropy 0.1) did not collapse but had not learned by 100k.
-Tolman/RoomSeen-v0: &room
+room: &room
   algo: RecurrentPPO
   policy: MultiInputLstmPolicy
   n_steps: 128
@@ -71,5 +70,7 @@ Tolman/RoomSeen-v0: &room
   eval: {episodes: 40, deterministic: false}
   rnd: {coef: 5.0}
 
-Tolman/RoomUnseen-v0:
-  <<: *room
+# Fallback for a family this file does not know (e.g. a user maze registered with its own family): the maze
+# settings, which fit any image-observation TolmanEnv.
+"*":
+  <<: *maze

@@ -9,15 +9,16 @@ import signal
 import sys
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import gymnasium as gym
 from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv
 
+from tolman.spec import EvalSplit
+
 __all__ = [
-    "EVAL_SPLITS",
     "EvalSplit",
     "UnshapedMonitor",
     "check_env_id",
@@ -29,14 +30,21 @@ __all__ = [
 ]
 
 
-def check_env_id(env_id: str) -> None:
-    """:raises ValueError: ``env_id`` is not registered (the message lists the tolman ids)."""
+def check_env_id(env_id: str) -> str:
+    """The bare registered id of ``env_id``; Gymnasium's ``module:Id`` form imports ``module`` first, so a
+    maze registered by the user's own module exists in this process.
+
+    :raises ValueError: the module does not import, or the id is not registered (the message lists the tolman
+        ids).
+    """
     import tolman  # noqa: F401  (registers the Tolman/* ids)
+    from tolman.registry import env_ids, resolve_env_id
 
-    if env_id not in gym.registry:
-        from tolman.registry import env_ids
-
-        raise ValueError(f"unknown env {env_id!r}; known envs: {', '.join(env_ids())}")
+    bare = resolve_env_id(env_id)
+    if bare not in gym.registry:
+        raise ValueError(f"unknown env {env_id!r}; known envs: {', '.join(env_ids())} (an id from your own "
+                         "module is written module:Id)")
+    return bare
 
 
 def env_accepts(env_id: str, kwarg: str) -> bool:
@@ -160,36 +168,18 @@ def make_vec_env(
     raise ValueError(f"vec_env must be 'subproc' or 'dummy', got {vec_env!r}")
 
 
-@dataclass(frozen=True)
-class EvalSplit:
-    """Where a training env is evaluated: the held-out env id and the kwargs that select its split.
-
-    :ivar env_id: env to evaluate on.
-    :ivar kwargs: kwargs added to the training env's (e.g. ``split="eval"``).
-    :ivar split: label written to eval.csv.
-    :ivar per_goal: also report each ``info["goal_index"]`` separately (CrossMaze's three goals).
-    """
-
-    env_id: str | None
-    kwargs: dict[str, Any] = field(default_factory=dict)
-    split: str = "eval"
-    per_goal: bool = False
-
-
-#: Training env id -> held-out evaluation. CrossMaze: all three goals, held-out one separately; rooms: the
-#: other wall set; Playroom: goal cells never trained on.
-EVAL_SPLITS: dict[str, EvalSplit] = {
-    "Tolman/CrossMaze-v0": EvalSplit(None, {"split": "eval"}, "eval", per_goal=True),
-    "Tolman/Playroom-v0": EvalSplit(None, {"split": "eval"}, "eval"),
-    "Tolman/RoomSeen-v0": EvalSplit("Tolman/RoomUnseen-v0", {}, "unseen"),
-    "Tolman/RoomUnseen-v0": EvalSplit("Tolman/RoomSeen-v0", {}, "seen"),
-}
-
-
 def eval_split_for(env_id: str) -> EvalSplit:
-    """The held-out split of ``env_id``; envs outside the table are evaluated on themselves (``"train"``)."""
-    split = EVAL_SPLITS.get(env_id, EvalSplit(None, {}, "train"))
-    return EvalSplit(split.env_id or env_id, dict(split.kwargs), split.split, split.per_goal)
+    """The held-out split of ``env_id`` from its :class:`~tolman.spec.MazeSpec`, with ``env_id`` filled in.
+
+    Ids registered only with Gymnasium (test fakes) have no spec and are evaluated on themselves, as is a spec
+    registered with ``EvalSplit.training_env()``; the split label ``"train"`` says so, and the trainer records
+    and warns about it.
+    """
+    from tolman.registry import get_spec, resolve_env_id
+
+    spec = get_spec(env_id)
+    split = spec.eval_split if spec is not None else EvalSplit.training_env()
+    return split.resolved(resolve_env_id(env_id))
 
 
 def cpu_count() -> int:

@@ -10,7 +10,9 @@
 # observation and take the table's values; the PPO-only settings (n_steps, batch, gae_lambda) follow the
 # maze column, as A3C has no counterpart.
 
-Tolman/CrossMaze-v0: &maze
+# Sections are env families (each MazeSpec's `family`): `maze` = CrossMaze and Playroom, `room` = the rooms.
+# A section named by an env id would take precedence over its family's; `"*"` is the fallback for any other family.
+maze: &maze
   algo: RecurrentPPO
   policy: CnnLstmPolicy
   n_steps: 512
@@ -24,10 +26,7 @@ Tolman/CrossMaze-v0: &maze
   eval: {episodes: 12, deterministic: false}
   rnd: {coef: 0.5}
 
-Tolman/Playroom-v0:
-  <<: *maze
-
-Tolman/RoomSeen-v0: &room
+room: &room
   algo: RecurrentPPO
   policy: MultiInputLstmPolicy
   n_steps: 512
@@ -40,5 +39,7 @@ Tolman/RoomSeen-v0: &room
   eval: {episodes: 40, deterministic: false}
   rnd: {coef: 5.0}
 
-Tolman/RoomUnseen-v0:
-  <<: *room
+# Fallback for a family this file does not know (e.g. a user maze registered with its own family): the maze
+# settings, which fit any image-observation TolmanEnv.
+"*":
+  <<: *maze

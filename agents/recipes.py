@@ -1,4 +1,4 @@
-"""Training recipes: RL-Zoo-style YAML, one section per env id, resolved into learner kwargs.
+"""Training recipes: RL-Zoo-style YAML, one section per env family (or id), resolved into learner kwargs.
 
 ``agents/default.yaml`` is the CPU-efficient recipe and ``agents/paper.yaml`` reproduces the paper's
 code; ``--recipe PATH.yaml`` takes any file of the same shape. A section holds
@@ -19,8 +19,10 @@ code; ``--recipe PATH.yaml`` takes any file of the same shape. A section holds
   :mod:`tolman.agents.sequence_buffer`), ``threads`` (torch threads, ``{rollout: 1, update: all}`` by default;
   see :mod:`tolman.agents.threads`).
 
-YAML merge keys (``<<: *maze``) share values between sections. A ``"*"`` section, if present, is the
-fallback for env ids without their own section (used by test fakes).
+A section is looked up by the env's id, then by its spec's ``family`` (``maze``, ``room``; see
+:class:`tolman.spec.MazeSpec`), then the ``"*"`` fallback that every built-in recipe file has, so a maze
+registered from a user's own module trains with any recipe. YAML merge keys (``<<: *maze``) share values
+between sections. The section used is recorded (``Recipe.section``, and so in every manifest).
 """
 
 from __future__ import annotations
@@ -77,6 +79,7 @@ class Recipe:
         sb3-contrib's own minibatches (``batch_size``).
     :ivar threads: torch threads ``{"rollout": n, "update": n | "all"}`` as written; see :meth:`torch_threads`.
     :ivar source: the YAML file the section came from.
+    :ivar section: the section's key in that file (the env id, its family, or ``"*"``).
     """
 
     name: str
@@ -93,6 +96,7 @@ class Recipe:
     minibatch: dict[str, Any] | None = None
     threads: dict[str, Any] = field(default_factory=lambda: dict(_THREADS_KEYS))
     source: str = ""
+    section: str = ""
 
     @property
     def gamma(self) -> float:
@@ -150,6 +154,7 @@ class Recipe:
         return {
             "name": self.name,
             "source": self.source,
+            "section": self.section,
             "env_id": self.env_id,
             "algo": self.algo,
             "policy": self.policy,
@@ -228,6 +233,19 @@ def _merge_defaults(label: str, given: Any, defaults: dict[str, Any], where: str
     return {**defaults, **given}
 
 
+def section_key(data: dict[str, Any], env_id: str) -> str | None:
+    """Which section of a recipe file applies to ``env_id``: its own id, else its spec's ``family``
+    (``maze``, ``room``), else the ``"*"`` fallback; None when the file has none of them."""
+    from tolman.registry import get_spec
+
+    spec = get_spec(env_id)
+    bare = spec.id if spec is not None else env_id.rpartition(":")[2]
+    for key in (bare, spec.family if spec is not None else None, "*"):
+        if key is not None and key in data:
+            return key
+    return None
+
+
 def load_recipe(name_or_path: str, env_id: str) -> Recipe:
     """Load and validate ``env_id``'s section of a recipe.
 
@@ -241,13 +259,14 @@ def load_recipe(name_or_path: str, env_id: str) -> Recipe:
         raise ValueError(f"cannot read recipe {str(path)!r}: {str(exc).splitlines()[0]}") from None
     if not isinstance(data, dict):
         raise ValueError(f"recipe {str(path)!r} must be a mapping of env id -> settings")
-    section = data.get(env_id, data.get("*"))
-    if section is None:
-        envs = ", ".join(k for k in data if not str(k).startswith("."))
-        raise ValueError(f"recipe {name_or_path!r} has no section for {env_id!r} (it has: {envs})")
+    section_name = section_key(data, env_id)
+    if section_name is None:
+        envs = ", ".join(str(k) for k in data if not str(k).startswith("."))
+        raise ValueError(f"recipe {name_or_path!r} has no section for {env_id!r}, its family or '*' (it has: {envs})")
+    section = data[section_name]
     if not isinstance(section, dict):
-        raise ValueError(f"recipe {name_or_path!r}: section {env_id!r} must be a mapping")
-    where = f"recipe {name_or_path!r} [{env_id}]"
+        raise ValueError(f"recipe {name_or_path!r}: section {section_name!r} must be a mapping")
+    where = f"recipe {name_or_path!r} [{section_name}]"
     section = copy.deepcopy(section)
     algo = str(section.get("algo", "RecurrentPPO"))
     if algo not in _ALGOS:
@@ -303,6 +322,7 @@ def load_recipe(name_or_path: str, env_id: str) -> Recipe:
         minibatch=minibatch,
         threads=threads,
         source=str(path),
+        section=str(section_name),
     )
     recipe.resolved_policy_kwargs()  # fail now on a bad class reference, not after the envs spawned
     return recipe

@@ -13,7 +13,6 @@ from tolman.maze_env import Episode, Placement, TolmanEnv
 from tolman.potentials import RadialPotential
 from tolman.tiles import TileSpec
 
-GOAL_NAMES = ("west", "north", "east")
 SPLITS = ("train", "eval")
 
 
@@ -69,13 +68,21 @@ class CrossMazeEnv(TolmanEnv):
     uniformly random policy succeeded in 0 of 90 episodes (measured with ``tolman bench horizon``; README).
 
     ## Arguments
-    ``held_out_goal`` (0, 1 or 2; default 2), ``split`` ("train" or "eval"), ``obs_width``/``obs_height``
-    (default 114×64, the paper's size), ``obs_mode``, ``render_mode`` (None or "rgb_array"), ``renderer``
-    ("tiny" or "egl"), ``reward`` ("sparse" or "dense"), ``shaping_gamma`` (default 0.99; the trainer passes
-    the learner's γ), ``texture_seed`` (level seed for the wall and floor textures, separate from episode
-    seeds), ``goal_radii``, ``potential_scale``, ``step_length`` (m, default 0.25), ``turn_degrees`` (90),
-    ``spawn_jitter`` (m, 0.25), ``occlusion_culling`` (default True: draw only the curtain-bounded region
-    the eye is in; pixel-identical to drawing everything, and faster).
+    * ``held_out_goal``: 0, 1 or 2 (2), never a training goal. ``split``: ``"train"`` or ``"eval"``.
+    * ``obs_width``/``obs_height``: frame size (114×64, the paper's; at most 1024 each).
+    * ``obs_mode``: ``"rgb"`` or ``"rgbd"``. ``render_mode``: None or ``"rgb_array"``. ``renderer``: ``"tiny"`` or
+      ``"egl"``.
+    * ``reward``: ``"sparse"`` or ``"dense"``. ``shaping_gamma``: γ of the shaping term (0.99; the trainer passes
+      the learner's γ).
+    * ``texture_seed``: level seed of the wall and floor textures, separate from episode seeds.
+    * ``goal_radii``: Manhattan reward radius per goal in cells ((2, 2, 1)). ``dense_radius``: radius of Φ in
+      cells (5). ``potential_scale``: Φ per cell (0.02).
+    * ``goal_reward``: sparse reward at the goal (1). ``living_penalty``: cost per step (1e-4).
+    * ``step_length``: metres per forward step (0.25). ``turn_degrees``: per turn (90). ``spawn_jitter``: metres
+      (0.25).
+    * ``layout``: a packaged layout name or a path to a layout file (``"cross"``); it must define goals 0, 1, 2.
+    * ``occlusion_culling``: draw only the curtain-bounded regions the eye can see (True; pixel-identical to
+      drawing everything, and faster).
 
     ## Version History
     * v0: initial release.
@@ -97,6 +104,7 @@ class CrossMazeEnv(TolmanEnv):
         goal_radii: tuple[float, float, float] = (2.0, 2.0, 1.0),
         dense_radius: float = 5.0,
         potential_scale: float = 0.02,
+        goal_reward: float = 1.0,
         living_penalty: float = 1e-4,
         step_length: float = 0.25,
         turn_degrees: float = 90.0,
@@ -104,7 +112,6 @@ class CrossMazeEnv(TolmanEnv):
         layout: str = "cross",
         occlusion_culling: bool = True,
     ) -> None:
-        self._ctor_kwargs = {k: v for k, v in locals().items() if k not in ("self", "__class__")}
         if (isinstance(held_out_goal, bool) or not isinstance(held_out_goal, int | np.integer)
                 or held_out_goal not in (0, 1, 2)):
             raise ValueError(f"held_out_goal must be 0, 1 or 2, got {held_out_goal!r}")
@@ -115,6 +122,7 @@ class CrossMazeEnv(TolmanEnv):
         if not 0 <= spawn_jitter < 0.5:
             raise ValueError(f"spawn_jitter must be in [0, 0.5), got {spawn_jitter!r}")
         self.held_out_goal = int(held_out_goal)
+        self.success_reward = float(goal_reward)
         self.split = split
         self.goal_radii = tuple(float(r) for r in goal_radii)
         self.spawn_jitter = float(spawn_jitter)
@@ -174,7 +182,7 @@ class CrossMazeEnv(TolmanEnv):
         assert ep is not None
         gx, gy = ep.goal_xy
         reached = abs(x - gx) + abs(y - gy) < self.goal_radii[ep.goal_index] * self.layout.cell_size
-        return (1.0 if reached else 0.0) - self.living_penalty, reached, reached
+        return (self.success_reward if reached else 0.0) - self.living_penalty, reached, reached
 
     def _goal_radius(self) -> tuple[float, int] | None:
         return (self.goal_radii[self._episode.goal_index], 1) if self._episode else None

@@ -52,10 +52,20 @@ class PlayroomEnv(TolmanEnv):
     Termination at the goal; truncation after ``max_episode_steps = 1000`` (registry).
 
     ## Arguments
-    ``split``, ``min_objects``/``max_objects`` (20/40), ``obs_width``/``obs_height`` (114×64), ``obs_mode``,
-    ``render_mode``, ``renderer``, ``reward``, ``shaping_gamma``, ``texture_seed`` (level seed of the wall and
-    floor textures and of the object catalogue), ``potential_scale``, ``step_length`` (0.25 m),
-    ``turn_degrees`` (90).
+    * ``split``: ``"train"`` or ``"eval"`` (the goal cells of each, above).
+    * ``min_objects``/``max_objects``: clutter per episode (20/40).
+    * ``obs_width``/``obs_height``: frame size (114×64, the paper's; at most 1024 each).
+    * ``obs_mode``: ``"rgb"`` or ``"rgbd"``. ``render_mode``: None or ``"rgb_array"``. ``renderer``: ``"tiny"`` or
+      ``"egl"``.
+    * ``reward``: ``"sparse"`` or ``"dense"``. ``shaping_gamma``: γ of the shaping term (0.99; the trainer passes
+      the learner's γ).
+    * ``texture_seed``: level seed of the wall and floor textures and of the object catalogue.
+    * ``goal_radius``: Manhattan radius of the reward area in cells (2). ``dense_radius``: radius of Φ in cells
+      (5). ``potential_scale``: Φ per cell (0.02).
+    * ``goal_reward``: sparse reward at the goal (1). ``living_penalty``: cost per step (1e-4).
+    * ``step_length``: metres per forward step (0.25). ``turn_degrees``: per turn (90).
+    * ``layout``: a packaged layout name or a path to a layout file (``"playroom"``); it needs spawn (``S``) and
+      goal-zone (``G``) cells.
 
     ## Version History
     * v0: initial release.
@@ -78,18 +88,19 @@ class PlayroomEnv(TolmanEnv):
         goal_radius: float = 2.0,
         dense_radius: float = 5.0,
         potential_scale: float = 0.02,
+        goal_reward: float = 1.0,
         living_penalty: float = 1e-4,
         step_length: float = 0.25,
         turn_degrees: float = 90.0,
         layout: str = "playroom",
     ) -> None:
-        self._ctor_kwargs = {k: v for k, v in locals().items() if k not in ("self", "__class__")}
         if split not in SPLITS:
             raise ValueError(f"split must be one of {SPLITS}, got {split!r}")
         if not (isinstance(min_objects, int) and isinstance(max_objects, int) and 0 <= min_objects <= max_objects):
             raise ValueError(f"min_objects/max_objects must be ints with 0 <= min <= max, got "
                              f"{min_objects!r}, {max_objects!r}")
         self.split = split
+        self.success_reward = float(goal_reward)
         self.min_objects, self.max_objects = min_objects, max_objects
         self.goal_radius = float(goal_radius)
         self._tiles = maze_tiles(texture_seed, ("bricks", "wood", "stripes", "noise"), ("wood", "tiles", "checker"))
@@ -195,7 +206,7 @@ class PlayroomEnv(TolmanEnv):
         assert ep is not None
         gx, gy = ep.goal_xy
         reached = abs(x - gx) + abs(y - gy) < self.goal_radius * self.layout.cell_size
-        return (1.0 if reached else 0.0) - self.living_penalty, reached, reached
+        return (self.success_reward if reached else 0.0) - self.living_penalty, reached, reached
 
     def _goal_radius(self) -> tuple[float, int] | None:
         return self.goal_radius, 1

@@ -10,10 +10,11 @@ from gymnasium import spaces
 
 from tolman.geometry import card_mesh, skull_mesh
 from tolman.layout import SPAWN
-from tolman.maze_env import Episode, Placement, TolmanEnv, _positive_int
+from tolman.maze_env import Episode, Placement, TolmanEnv
 from tolman.potentials import RingPotential
 from tolman.textures import TEST_TEXTURE_SEEDS, TRAIN_TEXTURE_SEEDS
 from tolman.tiles import TileSpec
+from tolman.validation import positive_int
 
 from .cross_maze import maze_tiles
 
@@ -25,7 +26,6 @@ WALL_SETS: dict[str, tuple[int, int, int]] = {
 COLORS: dict[str, tuple[float, float, float, float]] = {
     "red": (0.9, 0.15, 0.12, 1.0), "blue": (0.15, 0.3, 0.95, 1.0), "yellow": (0.95, 0.85, 0.15, 1.0),
 }
-OBJECTS = ("card", "skull")
 # ViZDoom repeats each action for 4 tics. Doom turns 640/65536 of a turn per tic (3.52°) and walks at
 # ~8.3 units/tic at steady speed, so one agent step is ~14° or ~33 units (1 m = 100 units here).
 DOOM_TURN_DEGREES = 4 * 640 / 65536 * 360
@@ -67,11 +67,16 @@ class TwoObjectRoomEnv(TolmanEnv):
     ``max_episode_steps = 50`` steps (registry), as in the paper.
 
     ## Arguments
-    ``wall_set`` ("seen" or "unseen"), ``obs_width``/``obs_height`` (42×42), ``obs_mode`` ("rgbd"),
-    ``render_mode``, ``renderer``, ``reward``, ``shaping_gamma``, ``texture_seed`` (floor texture),
-    ``target_reward``, ``wrong_reward``, ``living_penalty``, ``timeout_penalty``, ``timeout_steps`` (keep it
-    equal to ``max_episode_steps`` when overriding that in ``gym.make``), ``step_length``,
-    ``turn_degrees``.
+    * ``wall_set``: ``"seen"`` or ``"unseen"``.
+    * ``obs_width``/``obs_height``: frame size (42×42, the paper's; at most 1024 each). ``obs_mode``: ``"rgbd"``
+      or ``"rgb"``. ``render_mode``: None or ``"rgb_array"``. ``renderer``: ``"tiny"`` or ``"egl"``.
+    * ``reward``: ``"sparse"`` or ``"dense"``. ``shaping_gamma``: γ of the shaping term (0.99).
+    * ``texture_seed``: level seed of the floor texture.
+    * ``target_reward`` (10), ``wrong_reward`` (−1), ``living_penalty`` (0.01), ``timeout_penalty`` (−0.1).
+    * ``timeout_steps``: the step that pays ``timeout_penalty`` (50; keep it equal to ``max_episode_steps`` when
+      overriding that in ``gym.make``).
+    * ``step_length``, ``turn_degrees``: one ViZDoom action of 4 tics (0.333 m, 14.06°).
+    * ``layout``: a packaged layout name or a path to a layout file (``"room"``); its ``S`` cells are the corners.
 
     ## Version History
     * v0: initial release.
@@ -98,13 +103,13 @@ class TwoObjectRoomEnv(TolmanEnv):
         turn_degrees: float = DOOM_TURN_DEGREES,
         layout: str = "room",
     ) -> None:
-        self._ctor_kwargs = {k: v for k, v in locals().items() if k not in ("self", "__class__")}
         if wall_set not in WALL_SETS:
             raise ValueError(f"wall_set must be one of {tuple(WALL_SETS)}, got {wall_set!r}")
         self.wall_set = wall_set
         self.target_reward, self.wrong_reward = float(target_reward), float(wrong_reward)
+        self.success_reward = self.target_reward
         self.timeout_penalty = float(timeout_penalty)
-        self.timeout_steps = _positive_int("timeout_steps", timeout_steps)
+        self.timeout_steps = positive_int("timeout_steps", timeout_steps)
         self._floor = maze_tiles(texture_seed, ("noise",), ("tiles", "noise", "checker"))["floor"]
         self._walls = [maze_tiles(seed, ("bricks", "noise", "wood", "tiles", "stripes"), ("noise",))["wall"]
                        for seed in WALL_SETS[wall_set]]
@@ -171,7 +176,7 @@ class TwoObjectRoomEnv(TolmanEnv):
         for i, (ox, oy) in enumerate(ep.extra["objects"]):
             if (x - ox) ** 2 + (y - oy) ** 2 < reach * reach:
                 hit = i == ep.extra["target"]
-                return (self.target_reward if hit else self.wrong_reward) - self.living_penalty, True, hit
+                return (self.success_reward if hit else self.wrong_reward) - self.living_penalty, True, hit
         return -self.living_penalty, False, False
 
     def _timeout_penalty(self) -> float:

@@ -6,15 +6,28 @@
   90° mazes, pursuit of the goal point for the rooms), so episode-end and PBRS tests see real trajectories.
 * :func:`teleport`: moves the agent by the env internals, keeping the stored potential consistent.
 
+* The **user maze** of the README's *Extending → A maze* recipe: both of its code blocks are copied into a temp
+  folder put on ``sys.path`` and imported here, so ``User/MyMaze-v0`` is registered from outside the package and
+  :data:`ENV_IDS` (every registered id) runs it through every parametrized env test; :data:`BUILTIN_IDS` are the
+  package's own.
+
 Test modules import the helpers with ``from conftest import ...`` (pytest puts ``tests/`` on ``sys.path``).
 """
 
 from __future__ import annotations
 
+import atexit
+import importlib
 import math
+import re
+import shutil
+import sys
+import tempfile
+import textwrap
 from collections import deque
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
@@ -22,16 +35,40 @@ import numpy as np
 import pytest
 
 import tolman  # noqa: F401  (registers the ids)
-from tolman.registry import env_ids
+from tolman.registry import BUILTIN_SPECS, env_ids
 
+ROOT = Path(__file__).resolve().parents[1]
+USER_MODULE = "mymaze"
+USER_ID = "User/MyMaze-v0"
+
+
+def readme_user_maze() -> tuple[str, str]:
+    """(layout text, module source) of the README's *Extending → A maze* recipe."""
+    section = (ROOT / "README.md").read_text().split("## Extending", 1)[1]
+    layout = re.search(r"```text\n(.*?)```", section, re.S)
+    module = re.search(r"```python\n(.*?)```", section, re.S)
+    assert layout and module, "README's Extending section lost its layout or module block"
+    return textwrap.dedent(layout.group(1)), textwrap.dedent(module.group(1))
+
+
+def _install_user_maze() -> Path:
+    folder = Path(tempfile.mkdtemp(prefix="tolman-user-maze-"))
+    atexit.register(shutil.rmtree, folder, ignore_errors=True)
+    layout, module = readme_user_maze()
+    (folder / f"{USER_MODULE}.txt").write_text(layout)
+    (folder / f"{USER_MODULE}.py").write_text(module)
+    sys.path.insert(0, str(folder))
+    importlib.import_module(USER_MODULE)
+    return folder
+
+
+#: The temp folder holding the user maze (put it on PYTHONPATH for subprocesses).
+USER_DIR = _install_user_maze()
+BUILTIN_IDS = [spec.id for spec in BUILTIN_SPECS]
+#: Every registered id: the built-ins and the user maze.
 ENV_IDS = env_ids()
 #: Small observations: fast, and still larger than every maze's features need for the checks here.
 SMALL: dict[str, int] = {"obs_width": 24, "obs_height": 16}
-#: Sparse reward for reaching the goal and living penalty per step, per id, as the issue specifies them.
-SUCCESS_REWARD = {"Tolman/CrossMaze-v0": 1.0, "Tolman/Playroom-v0": 1.0, "Tolman/RoomSeen-v0": 10.0,
-                  "Tolman/RoomUnseen-v0": 10.0}
-LIVING_PENALTY = {"Tolman/CrossMaze-v0": 1e-4, "Tolman/Playroom-v0": 1e-4, "Tolman/RoomSeen-v0": 0.01,
-                  "Tolman/RoomUnseen-v0": 0.01}
 
 
 @pytest.fixture

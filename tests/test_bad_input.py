@@ -32,8 +32,8 @@ def _accepts(env_id: str, arg: str) -> bool:
 
 
 BAD_KWARGS: dict[str, list[Any]] = {
-    "obs_width": [0, -3, 1.5, "64", None, True],
-    "obs_height": [0, 2.0, None],
+    "obs_width": [0, -3, 1.5, "64", None, True, maze_env.MAX_OBS_SIZE + 1, 10**6],
+    "obs_height": [0, 2.0, None, maze_env.MAX_OBS_SIZE + 1],
     "obs_mode": ["rgba", "RGB", None],
     "render_mode": ["human", "rgb", 1],
     "reward": ["foo", None, "Dense"],
@@ -134,3 +134,22 @@ def test_set_reward_rejects_unknown_modes(env_id: str, make_env) -> None:
         with pytest.raises(ValueError, match="reward"):
             env.unwrapped.set_reward(mode)
     assert env.reset()[1]["reward_mode"] == "dense", "a refused mode must not be scheduled"
+
+
+@pytest.mark.parametrize("env_id", env_ids())
+def test_a_closed_env_says_it_is_closed(env_id: str) -> None:
+    env = gym.make(env_id, **SMALL)
+    env.reset(seed=0)
+    env.close()
+    for call in (lambda: env.step(0), lambda: env.reset(seed=1), lambda: env.unwrapped.render()):
+        with pytest.raises(RuntimeError, match="is closed; make a new env"):
+            call()
+
+
+def test_largest_observation_size_is_accepted() -> None:
+    env = gym.make("Tolman/RoomSeen-v0", obs_width=maze_env.MAX_OBS_SIZE, obs_height=8)
+    try:
+        obs, _ = env.reset(seed=0)
+        assert obs["image"].shape == (8, maze_env.MAX_OBS_SIZE, 4)
+    finally:
+        env.close()

@@ -10,13 +10,13 @@ from pathlib import Path
 
 import gymnasium as gym
 import pytest
+from conftest import BUILTIN_IDS
 
 import tolman  # noqa: F401  (registers the ids)
 from tolman.bench import measure_env_speed, parse_size, shortest_path_steps
 from tolman.cli import main
 from tolman.gallery import DOC_SECTIONS, env_class, env_docs_markdown, slug
 from tolman.layout import load_layout
-from tolman.registry import env_ids
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -40,7 +40,7 @@ def test_quickstart_has_install_and_test_commands() -> None:
     assert any(line.strip() in (commands[1], f"run_pytest {commands[1]}") for line in ci.splitlines())
 
 
-@pytest.mark.parametrize("env_id", env_ids())
+@pytest.mark.parametrize("env_id", BUILTIN_IDS)
 def test_every_maze_is_pictured_and_documented(env_id: str) -> None:
     picture = ROOT / "docs" / "mazes" / f"{slug(env_id)}.png"
     assert picture.is_file() and picture.stat().st_size > 1000
@@ -52,7 +52,7 @@ def test_every_maze_is_pictured_and_documented(env_id: str) -> None:
 
 
 def test_generated_env_docs_are_current() -> None:
-    assert (ROOT / "docs" / "envs.md").read_text() == env_docs_markdown(), "run `tolman gallery` and commit"
+    assert (ROOT / "docs" / "envs.md").read_text() == env_docs_markdown(BUILTIN_IDS), "run `tolman gallery`"
 
 
 def test_parse_size() -> None:
@@ -118,7 +118,8 @@ def test_bad_cli_input_is_one_line_exit_2(argv: list[str]) -> None:
 
 def test_bench_culling_cli(tmp_path: Path) -> None:
     out = tmp_path / "c.csv"
-    assert main(["bench", "culling", "--obs", "16x16", "--repeats", "1", "--csv", str(out)]) == 0
+    assert main(["bench", "culling", "--ids", "Tolman/CrossMaze-v0", "--obs", "16x16", "--repeats", "1", "--csv",
+                 str(out)]) == 0
     (row,) = list(csv.DictReader(out.open()))
     open_cells = sum(ch != "#" for line in load_layout("cross").rows for ch in line)
     assert row["obs"] == "16x16" and int(row["poses"]) == 4 * open_cells

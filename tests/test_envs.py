@@ -18,20 +18,21 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 import pytest
-from conftest import ENV_IDS, LIVING_PENALTY, SMALL, SUCCESS_REWARD, drive, image, teleport
+from conftest import BUILTIN_IDS, ENV_IDS, SMALL, USER_ID, drive, image, teleport
 from gymnasium.utils.env_checker import check_env as gym_check_env
 
 from tolman.maze_env import INFO_KEYS
-from tolman.registry import ENV_SPECS, env_ids
+from tolman.registry import BUILTIN_SPECS, env_ids, get_spec
 
 ROLLOUT_STEPS = 200
 ACTION_SEED = 20240917
 
 
-def test_ids_and_tables_match_the_registry() -> None:
-    assert ENV_IDS == env_ids() == [spec[0] for spec in ENV_SPECS]
-    assert len(ENV_IDS) == 4
-    assert set(SUCCESS_REWARD) == set(LIVING_PENALTY) == set(ENV_IDS)
+def test_ids_come_from_the_registry() -> None:
+    # The built-ins first, in BUILTIN_SPECS order, then the README's user maze, registered from outside tolman.
+    assert ENV_IDS == env_ids() == [*BUILTIN_IDS, USER_ID]
+    assert BUILTIN_IDS == [spec.id for spec in BUILTIN_SPECS]
+    assert all(get_spec(i).id == i for i in ENV_IDS)
 
 
 # ------------------------------------------------------------------------------------------------- checkers
@@ -381,12 +382,12 @@ def test_terminates_with_success_reward_at_the_goal(env_id: str, make_env) -> No
             if terminated:
                 break
             assert _distance(u, info["agent_pos"], goal) >= reach
-            assert reward == pytest.approx(-LIVING_PENALTY[env_id]) and not info["is_success"]
+            assert reward == pytest.approx(-u.living_penalty) and not info["is_success"]
             outside += 1
             assert outside <= 2, "two steps stay outside the area, the third enters it"
         assert outside == 2
         assert _distance(u, info["agent_pos"], goal) < reach
-        assert reward == pytest.approx(SUCCESS_REWARD[env_id] - LIVING_PENALTY[env_id])
+        assert reward == pytest.approx(u.success_reward - u.living_penalty)
         assert info["is_success"] and info["sparse_reward"] == reward
 
 
@@ -417,23 +418,24 @@ def test_room_wrong_object_terminates_without_success(env_id: str, make_env) -> 
         if terminated:
             break
     assert terminated and not truncated and not info["is_success"]
-    assert reward == pytest.approx(-1.0 - LIVING_PENALTY[env_id])
+    assert reward == pytest.approx(u.wrong_reward - u.living_penalty)
 
 
 @pytest.mark.parametrize("env_id", env_ids())
 def test_truncates_exactly_at_max_episode_steps(env_id: str, make_env) -> None:
     env = make_env(env_id, **SMALL)
     limit = env.spec.max_episode_steps
-    assert limit == {spec[0]: spec[2] for spec in ENV_SPECS}[env_id]
+    assert limit == get_spec(env_id).max_episode_steps
     env.reset(seed=0)
     for t in range(1, limit + 1):
         _, reward, terminated, truncated, info = env.step(1)  # turning in place never reaches the goal
         assert not terminated
         assert truncated == (t == limit), t
     assert not info["is_success"]
-    timeout_penalty = -0.1 if "Room" in env_id else 0.0
-    assert env.unwrapped.timeout_steps == (limit if timeout_penalty else None)
-    assert reward == pytest.approx(-LIVING_PENALTY[env_id] + timeout_penalty)
+    u = env.unwrapped
+    timeout_penalty = getattr(u, "timeout_penalty", 0.0)
+    assert u.timeout_steps == (limit if timeout_penalty else None)
+    assert reward == pytest.approx(-u.living_penalty + timeout_penalty)
 
 
 def test_agent_follows_bfs_path_to_every_goal(make_env) -> None:

@@ -3,20 +3,25 @@ layout hash identifies a layout (stable, content-based, and reported in ``info``
 
 from __future__ import annotations
 
+import inspect
 import re
 from importlib import resources
 
 import pytest
-from conftest import SMALL
+from conftest import BUILTIN_IDS, SMALL
 
+from tolman.gallery import env_class
 from tolman.layout import GOAL_DIGITS, LEGEND, SPAWN, WALL, load_layout, parse_layout
-from tolman.registry import env_ids
+from tolman.registry import env_ids, get_spec
 
 #: Changing a shipped layout changes its hash, and so the meaning of every result on it: bump the env version.
 GOLDEN_HASHES = {"cross": "3e58c2a0a5f0fa75", "playroom": "f10fcc68ff3778fa", "room": "afb18805c1fccb9b"}
-#: The layout each id uses by default.
-ID_LAYOUT = {"Tolman/CrossMaze-v0": "cross", "Tolman/Playroom-v0": "playroom", "Tolman/RoomSeen-v0": "room",
-             "Tolman/RoomUnseen-v0": "room"}
+
+
+def layout_source(env_id: str) -> str:
+    """The layout an id builds: its registered ``layout`` kwarg, else its class's default."""
+    spec = get_spec(env_id)
+    return spec.kwargs.get("layout", inspect.signature(env_class(env_id)).parameters["layout"].default)
 
 
 def _shipped() -> list[str]:
@@ -26,7 +31,7 @@ def _shipped() -> list[str]:
 
 def test_every_shipped_layout_is_known() -> None:
     assert _shipped() == sorted(GOLDEN_HASHES)
-    assert set(ID_LAYOUT) == set(env_ids()) and set(ID_LAYOUT.values()) == set(GOLDEN_HASHES)
+    assert {layout_source(i) for i in BUILTIN_IDS} == set(GOLDEN_HASHES), "every shipped layout is used"
 
 
 @pytest.mark.parametrize("name", _shipped())
@@ -106,7 +111,9 @@ def test_layout_hash_is_stable_and_content_based() -> None:
 @pytest.mark.parametrize("env_id", env_ids())
 def test_info_layout_hash_matches_the_layout(env_id: str, make_env) -> None:
     env = make_env(env_id, **SMALL)
-    expected = GOLDEN_HASHES[ID_LAYOUT[env_id]]
+    source = layout_source(env_id)
+    expected = load_layout(source).hash
+    assert expected == GOLDEN_HASHES.get(source, expected), "a shipped layout changed: bump the env version"
     assert env.unwrapped.layout.hash == expected
     _, info = env.reset(seed=0)
     assert info["layout_hash"] == expected

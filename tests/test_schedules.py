@@ -17,7 +17,8 @@ from stable_baselines3.common.logger import KVWriter, Logger
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv
 
 from tolman.agents.schedule_callback import RewardScheduleCallback
-from tolman.agents.transition_points import TRANSITION_BUDGETS, resolve_c_points, schedule_for_env
+from tolman.agents.transition_points import resolve_c_points, schedule_for_env
+from tolman.registry import get_spec
 from tolman.schedules import BUILTIN_SCHEDULES, STAGE_MODES, Schedule, parse_schedule, parse_steps
 from tolman.testing import FakeMazeEnv
 
@@ -174,13 +175,13 @@ def test_schedule_validates_itself(kwargs, match):
 # ------------------------------------------------------------------------------------ transition points
 
 
-def test_table_holds_paper_figures():
+def test_specs_hold_paper_figures():
     for env_id in ("Tolman/CrossMaze-v0", "Tolman/Playroom-v0"):
-        assert TRANSITION_BUDGETS[env_id].total_steps == 10_000_000
-        assert TRANSITION_BUDGETS[env_id].c_points == (1_000_000, 2_000_000, 3_000_000)
+        assert get_spec(env_id).budget.total_steps == 10_000_000
+        assert get_spec(env_id).budget.c_points == (1_000_000, 2_000_000, 3_000_000)
     for env_id in ("Tolman/RoomSeen-v0", "Tolman/RoomUnseen-v0"):
-        assert TRANSITION_BUDGETS[env_id].total_steps == 1_000_000
-        assert TRANSITION_BUDGETS[env_id].c_points == (50_000, 100_000, 250_000)
+        assert get_spec(env_id).budget.total_steps == 1_000_000
+        assert get_spec(env_id).budget.c_points == (50_000, 100_000, 250_000)
 
 
 @pytest.mark.parametrize(
@@ -242,7 +243,7 @@ def test_fake_env_contract():
     assert info["reward_mode"] == "dense"
     _, reward, *_, info = env.step(2)
     assert info["shaping"] != 0.0 and reward == pytest.approx(info["sparse_reward"] + info["shaping"])
-    with pytest.raises(ValueError, match="unknown reward mode"):
+    with pytest.raises(ValueError, match="reward must be one of"):
         env.set_reward("wet")
     # Seed-drawn lengths are reproducible: count the steps of 6 episodes, twice from the same seed.
     runs = []

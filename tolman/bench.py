@@ -20,7 +20,8 @@ import numpy as np
 from tqdm import tqdm
 
 from tolman.atomic import write_csv_atomic
-from tolman.registry import env_ids
+from tolman.registry import check_ids, env_ids, get_spec
+from tolman.validation import positive_int
 
 #: Other benches, as (module, function taking the ``bench`` subparsers): they live next to what they measure.
 BENCHES: tuple[tuple[str, str], ...] = (("tolman.agents.bench_train", "add_bench_train_parser"),)
@@ -36,20 +37,6 @@ def parse_size(text: str) -> tuple[int, int]:
     if len(parts) != 2 or not all(p.isdigit() and int(p) > 0 for p in parts):
         raise ValueError(f"--obs must look like WIDTHxHEIGHT with positive ints, e.g. 114x64; got {text!r}")
     return int(parts[0]), int(parts[1])
-
-
-def _check_ids(ids: Sequence[str]) -> list[str]:
-    known = env_ids()
-    bad = [i for i in ids if i not in known]
-    if bad:
-        raise ValueError(f"--ids: unknown env id(s) {', '.join(bad)}; known: {', '.join(known)}")
-    return list(ids)
-
-
-def _positive(name: str, value: int) -> int:
-    if value <= 0:
-        raise ValueError(f"{name} must be a positive int, got {value}")
-    return value
 
 
 # --------------------------------------------------------------------------------------------- envs
@@ -124,8 +111,8 @@ def _report(rows: Sequence[object], csv_path: Path) -> int:
 
 
 def _run_envs(args: argparse.Namespace) -> int:
-    ids = _check_ids(args.ids or env_ids())
-    steps = _positive("--steps", args.steps)
+    ids = check_ids(args.ids) if args.ids else env_ids()
+    steps = positive_int("--steps", args.steps)
     sizes = [parse_size(s) for s in args.obs] if args.obs else [None]
     jobs = [(i, s) for i in ids for s in sizes]
     rows = [measure_env_speed(i, steps, s, args.seed) for i, s in tqdm(jobs, desc="bench envs", unit="env")]
@@ -180,8 +167,9 @@ def shortest_path_steps(env: gym.Env, max_states: int = 400_000) -> int | None:
 def measure_horizon(env_id: str, episodes: int, seed: int = 0) -> list[Horizon]:
     """Per goal: the shortest path and how often a uniformly random policy succeeds within the limit."""
     kwargs: dict = {"obs_width": 8, "obs_height": 8}  # success does not depend on the picture
-    if env_id == "Tolman/CrossMaze-v0":
-        kwargs["split"] = "eval"  # cycles all three goals, the held-out one included
+    spec = get_spec(env_id)
+    if spec is not None and spec.eval_split.per_goal and spec.eval_split.env_id in (None, env_id):
+        kwargs.update(spec.eval_split.kwargs)  # e.g. CrossMaze's split="eval" cycles every goal, held-out included
     env = gym.make(env_id, **kwargs)
     limit = env.spec.max_episode_steps
     rng = np.random.default_rng(seed)
@@ -210,8 +198,8 @@ def measure_horizon(env_id: str, episodes: int, seed: int = 0) -> list[Horizon]:
 
 
 def _run_horizon(args: argparse.Namespace) -> int:
-    ids = _check_ids(args.ids or env_ids())
-    episodes = _positive("--episodes", args.episodes)
+    ids = check_ids(args.ids) if args.ids else env_ids()
+    episodes = positive_int("--episodes", args.episodes)
     rows = [r for i in ids for r in measure_horizon(i, episodes, args.seed)]
     return _report(rows, args.csv)
 
@@ -258,10 +246,21 @@ def measure_culling(env_id: str, size: tuple[int, int] | None = None, repeats: i
                         round(times[False] / times[True], 3))
 
 
+def has_regions(env_id: str) -> bool:
+    """Whether the env's layout is cut into curtain regions (only those gain from culling)."""
+    env = gym.make(env_id, obs_width=8, obs_height=8)
+    try:
+        return env.unwrapped.regions is not None
+    finally:
+        env.close()
+
+
 def _run_culling(args: argparse.Namespace) -> int:
     sizes = [parse_size(s) for s in args.obs] if args.obs else [None]
-    rows = [measure_culling("Tolman/CrossMaze-v0", s, _positive("--repeats", args.repeats))
-            for s in tqdm(sizes, desc="bench culling", unit="size")]
+    repeats = positive_int("--repeats", args.repeats)
+    ids = check_ids(args.ids) if args.ids else [i for i in env_ids() if has_regions(i)]
+    jobs = [(i, s) for i in ids for s in sizes]
+    rows = [measure_culling(i, s, repeats) for i, s in tqdm(jobs, desc="bench culling", unit="size")]
     return _report(rows, args.csv)
 
 
@@ -271,7 +270,8 @@ def add_bench_parser(subparsers: argparse._SubParsersAction) -> None:
     sub = bench.add_subparsers(dest="bench", required=True)
 
     envs = sub.add_parser("envs", help="single-process env steps/s vs the raw camera rate of the same views")
-    envs.add_argument("--ids", nargs="+", metavar="ID", help="env ids (default: all registered)")
+    envs.add_argument("--ids", nargs="+", metavar="ID",
+                      help="env ids, or module:Id to import a module that registers its own (default: all registered)")
     envs.add_argument("--steps", type=int, default=2000, help="steps per env and size (default 2000)")
     envs.add_argument("--obs", nargs="+", metavar="WxH", help="observation sizes, e.g. 42x42 114x64 "
                       "(default: each env's own)")
@@ -280,13 +280,16 @@ def add_bench_parser(subparsers: argparse._SubParsersAction) -> None:
     envs.set_defaults(func=_run_envs)
 
     horizon = sub.add_parser("horizon", help="shortest path vs random-policy success within max_episode_steps")
-    horizon.add_argument("--ids", nargs="+", metavar="ID", help="env ids (default: all registered)")
+    horizon.add_argument("--ids", nargs="+", metavar="ID",
+                         help="env ids, or module:Id (default: all registered)")
     horizon.add_argument("--episodes", type=int, default=150, help="random-policy episodes per env")
     horizon.add_argument("--seed", type=int, default=0)
     horizon.add_argument("--csv", type=Path, default=Path("results/bench_horizon.csv"))
     horizon.set_defaults(func=_run_horizon)
 
-    culling = sub.add_parser("culling", help="CrossMaze frames/s with and without curtain occlusion culling")
+    culling = sub.add_parser("culling", help="frames/s with and without curtain occlusion culling")
+    culling.add_argument("--ids", nargs="+", metavar="ID",
+                         help="env ids (default: every registered id whose layout has curtain regions)")
     culling.add_argument("--obs", nargs="+", metavar="WxH", help="observation sizes (default 114x64)")
     culling.add_argument("--repeats", type=int, default=3, help="passes over all poses (default 3)")
     culling.add_argument("--csv", type=Path, default=Path("results/bench_culling.csv"))

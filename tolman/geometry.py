@@ -14,7 +14,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from tolman.layout import CURTAIN, WALL, Layout
+from tolman.layout import CURTAIN, WALL, Layout, curtain_axis
 
 if TYPE_CHECKING:
     from tolman.regions import RegionMap
@@ -31,10 +31,6 @@ class MeshData:
     normals: list[Vec3] = field(default_factory=list)
     uvs: list[tuple[float, float]] = field(default_factory=list)
     indices: list[int] = field(default_factory=list)
-
-    @property
-    def n_triangles(self) -> int:
-        return len(self.indices) // 3
 
     def quad(self, corners: Sequence[Vec3], normal: Vec3, uv: UVRect, split: int = 1) -> None:
         """Add a quad given bottom-left, bottom-right, top-right, top-left as seen from the front.
@@ -105,20 +101,6 @@ def sub_uv(uv: UVRect, fx0: float, fx1: float, fy0: float = 0.0, fy1: float = 1.
     u0, v0, u1, v1 = uv
     du, dv = u1 - u0, v1 - v0
     return (u0 + fx0 * du, v1 - fy1 * dv, u0 + fx1 * du, v1 - fy0 * dv)
-
-
-def curtain_axis(layout: Layout, row: int, col: int) -> str:
-    """``"x"`` if the panel through this curtain cell spans east-west, else ``"y"``.
-
-    A run of curtain cells spans across the corridor, so a horizontal neighbour curtain means an east-west
-    panel; an isolated curtain spans between its two walls.
-    """
-    rows = layout.rows
-    if rows[row][col - 1] == CURTAIN or rows[row][col + 1] == CURTAIN:
-        return "x"
-    if rows[row - 1][col] == CURTAIN or rows[row + 1][col] == CURTAIN:
-        return "y"
-    return "x" if rows[row][col - 1] == WALL and rows[row][col + 1] == WALL else "y"
 
 
 def static_maze_mesh(

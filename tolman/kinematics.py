@@ -11,8 +11,7 @@ import math
 
 import numpy as np
 
-FORWARD, TURN_LEFT, TURN_RIGHT = 0, 1, 2
-ACTION_NAMES = ("forward", "turn_left", "turn_right")
+TURN_LEFT, TURN_RIGHT = 1, 2
 
 
 class Motion:

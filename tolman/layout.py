@@ -86,6 +86,20 @@ class Layout:
         return float(pts[:, 0].mean()), float(pts[:, 1].mean())
 
 
+def curtain_axis(layout: Layout, row: int, col: int) -> str:
+    """``"x"`` if the panel through this curtain cell spans east-west, else ``"y"``.
+
+    A run of curtain cells spans across the corridor, so a horizontal neighbour curtain means an east-west
+    panel; an isolated curtain spans between its two walls.
+    """
+    rows = layout.rows
+    if rows[row][col - 1] == CURTAIN or rows[row][col + 1] == CURTAIN:
+        return "x"
+    if rows[row - 1][col] == CURTAIN or rows[row + 1][col] == CURTAIN:
+        return "y"
+    return "x" if rows[row][col - 1] == WALL and rows[row][col + 1] == WALL else "y"
+
+
 def _reachable(rows: tuple[str, ...], start: tuple[int, int]) -> np.ndarray:
     """4-connected flood fill over non-wall cells."""
     h, w = len(rows), len(rows[0])

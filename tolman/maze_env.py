@@ -18,14 +18,14 @@ from gymnasium import spaces
 from tolman.geometry import region_meshes, static_maze_mesh
 from tolman.kinematics import Motion
 from tolman.layout import Layout, load_layout
-from tolman.potentials import RadialPotential, RingPotential, shaping
+from tolman.potentials import RadialPotential, RingPotential, check_reward_mode, shaping
 from tolman.regions import RegionMap
 from tolman.textures import Atlas, build_atlas, cached_atlas_png
 from tolman.tiles import TILE_SIZE, TileSpec, render_tiles
 from tolman.topdown import TopDownMap
+from tolman.validation import positive_int
 from tolman.world import World, linear_depth
 
-REWARD_MODES = ("sparse", "dense")
 OBS_MODES = ("rgb", "rgbd")
 INFO_KEYS = (
     "agent_pos", "agent_yaw", "goal_pos", "goal_index", "potential", "sparse_reward", "shaping", "is_success",
@@ -63,10 +63,9 @@ class Episode:
     extra: dict[str, Any] = field(default_factory=dict)
 
 
-def _positive_int(name: str, value: Any) -> int:
-    if isinstance(value, bool) or not isinstance(value, int | np.integer) or value <= 0:
-        raise ValueError(f"{name} must be a positive int, got {value!r}")
-    return int(value)
+#: Largest ``obs_width``/``obs_height`` accepted: 1024×1024 RGB-D is 4 MB a frame (``render()`` draws 4× that
+#: per side); larger sizes are almost surely a typo, and a 10⁶-pixel-wide frame would be 192 MB per step.
+MAX_OBS_SIZE = 1024
 
 
 class TolmanEnv(gym.Env):
@@ -77,6 +76,15 @@ class TolmanEnv(gym.Env):
     render_scale: ClassVar[int] = 4
     #: The step on which ``_timeout_penalty()`` is paid (the registered ``max_episode_steps``); None: never.
     timeout_steps: int | None = None
+    #: Unshaped reward for reaching the goal, before the living penalty (each maze sets it from its kwargs).
+    success_reward: float = 1.0
+
+    def __new__(cls, *args: Any, **kwargs: Any) -> TolmanEnv:
+        # The one record of constructor kwargs, for every subclass: pickling rebuilds the env from them (a Bullet
+        # client can't be pickled). Constructors are keyword-only, so ``kwargs`` is the whole call.
+        self = super().__new__(cls)
+        self._ctor_kwargs = dict(kwargs)
+        return self
 
     def __init__(
         self,
@@ -100,8 +108,8 @@ class TolmanEnv(gym.Env):
         max_depth: float,
         occlusion_culling: bool = True,
     ) -> None:
-        self.obs_width = _positive_int("obs_width", obs_width)
-        self.obs_height = _positive_int("obs_height", obs_height)
+        self.obs_width = positive_int("obs_width", obs_width, maximum=MAX_OBS_SIZE)
+        self.obs_height = positive_int("obs_height", obs_height, maximum=MAX_OBS_SIZE)
         if obs_mode not in OBS_MODES:
             raise ValueError(f"obs_mode must be one of {OBS_MODES}, got {obs_mode!r}")
         if render_mode not in (None, *self.metadata["render_modes"]):
@@ -193,8 +201,7 @@ class TolmanEnv(gym.Env):
     # -------------------------------------------------------------- reward API
     @staticmethod
     def _check_reward(mode: str) -> None:
-        if mode not in REWARD_MODES:
-            raise ValueError(f"reward must be one of {REWARD_MODES}, got {mode!r}")
+        check_reward_mode(mode)
 
     def set_reward(self, mode: str) -> None:
         """Switch the reward mode from the next ``reset()`` on, so no episode is shaped half one way."""
@@ -209,7 +216,12 @@ class TolmanEnv(gym.Env):
         return self.potential_fn(x - gx, y - gy)
 
     # ------------------------------------------------------------ gym methods
+    def _check_open(self) -> None:
+        if getattr(self, "world", None) is None:
+            raise RuntimeError(f"{type(self).__name__} is closed; make a new env (gym.make) to keep going")
+
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[Any, dict]:
+        self._check_open()
         super().reset(seed=seed)
         self.reward_mode = self._next_reward_mode
         self._apply_episode(self._sample_episode())
@@ -235,6 +247,7 @@ class TolmanEnv(gym.Env):
         self._x, self._y, self._yaw = ep.x, ep.y, ep.yaw
 
     def step(self, action: Any) -> tuple[Any, float, bool, bool, dict]:
+        self._check_open()
         if self._episode is None:
             raise RuntimeError("call reset() before step()")
         if not isinstance(action, int | np.integer) or isinstance(action, bool):
@@ -262,6 +275,7 @@ class TolmanEnv(gym.Env):
 
     # ---------------------------------------------------------- observation
     def _camera(self, width: int, height: int) -> tuple[np.ndarray, np.ndarray]:
+        self._check_open()
         if self.regions is not None:
             self._show_regions(self.regions.regions_at(self._x, self._y, margin=self._CLIP_MARGIN))
         eye = (self._x, self._y, self.eye_height)
@@ -307,6 +321,7 @@ class TolmanEnv(gym.Env):
 
     def render(self) -> np.ndarray | None:
         """A larger egocentric RGB frame (``render_scale`` × the observation size) in ``rgb_array`` mode."""
+        self._check_open()
         if self.render_mode != "rgb_array":
             return None
         return self._image(self.obs_width * self.render_scale, self.obs_height * self.render_scale, False)
@@ -372,6 +387,7 @@ class TolmanEnv(gym.Env):
         }
 
     def __setstate__(self, state: dict[str, Any]) -> None:
+        self._ctor_kwargs = dict(state["kwargs"])  # unpickling calls __new__ without the kwargs
         type(self).__init__(self, **state["kwargs"])
         if state["rng"] is not None:
             rng = np.random.Generator(np.random.PCG64())

@@ -10,6 +10,17 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+#: The reward modes every env's ``reward=`` kwarg and ``set_reward`` accept, and so the modes a schedule stage
+#: may name (:data:`tolman.schedules.STAGE_MODES` is this tuple): the one place to grow when a mode is added.
+REWARD_MODES: tuple[str, ...] = ("sparse", "dense")
+
+
+def check_reward_mode(mode: str) -> str:
+    """:raises ValueError: ``mode`` is not one of :data:`REWARD_MODES` (the message names ``reward``)."""
+    if mode not in REWARD_MODES:
+        raise ValueError(f"reward must be one of {REWARD_MODES}, got {mode!r}")
+    return mode
+
 
 @dataclass(frozen=True)
 class RadialPotential:

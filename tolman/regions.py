@@ -14,8 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from tolman.geometry import curtain_axis
-from tolman.layout import CURTAIN, WALL, Layout
+from tolman.layout import CURTAIN, WALL, Layout, curtain_axis
 
 Rect = tuple[float, float, float, float]  # x0, y0, x1, y1 in world metres
 

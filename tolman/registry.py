@@ -1,32 +1,157 @@
-"""The single place where every tolman environment is registered with Gymnasium.
+"""The single place where every tolman environment is registered, with Gymnasium and with its :class:`MazeSpec`.
 
-Variants are kwargs on one ``register`` call, never subclasses; time limits go through
-``max_episode_steps`` so that ``truncated`` is the TimeLimit wrapper's job.
+Variants are kwargs on one ``register`` call, never subclasses; time limits go through ``max_episode_steps`` so
+that ``truncated`` is the TimeLimit wrapper's job. A user maze is one layout file plus one :func:`register` call
+in the user's own module (README, *Extending*); ``module:Id`` ids import that module first, the Gymnasium way.
 """
 
 from __future__ import annotations
 
+import importlib
+from collections.abc import Iterable
 from typing import Any
 
-from gymnasium.envs.registration import register, registry
+import gymnasium as gym
 
-#: (id, entry point, max_episode_steps, kwargs). The order is the order of docs, benches and tests.
-ENV_SPECS: tuple[tuple[str, str, int, dict[str, Any]], ...] = (
-    ("Tolman/CrossMaze-v0", "tolman.mazes.cross_maze:CrossMazeEnv", 500, {}),
-    ("Tolman/Playroom-v0", "tolman.mazes.playroom:PlayroomEnv", 1000, {}),
-    ("Tolman/RoomSeen-v0", "tolman.mazes.two_object_room:TwoObjectRoomEnv", 50, {"wall_set": "seen"}),
-    ("Tolman/RoomUnseen-v0", "tolman.mazes.two_object_room:TwoObjectRoomEnv", 50, {"wall_set": "unseen"}),
+from tolman.spec import EvalSplit, MazeSpec, TransitionBudget
+
+__all__ = ["BUILTIN_SPECS", "check_ids", "env_ids", "get_spec", "register", "register_envs", "register_specs",
+           "resolve_env_id", "specs"]
+
+_MAZE_BUDGET = TransitionBudget(total_steps=10_000_000, c_points=(1_000_000, 2_000_000, 3_000_000))
+_ROOM_BUDGET = TransitionBudget(total_steps=1_000_000, c_points=(50_000, 100_000, 250_000))
+
+#: The built-in benchmark, in the order of docs, benches and tests. Budgets: the paper's "hyperparams" table
+#: (10M frames with C at 1M/2M/3M for the Minecraft mazes, 1M with 50k/100k/250k for the ViZDoom rooms).
+BUILTIN_SPECS: tuple[MazeSpec, ...] = (
+    MazeSpec(
+        "Tolman/CrossMaze-v0", "tolman.mazes.cross_maze:CrossMazeEnv", 500,
+        # All three goals, reported per goal and as trained / held-out groups.
+        EvalSplit(kwargs={"split": "eval"}, split="eval", per_goal=True),
+        family="maze", budget=_MAZE_BUDGET,
+        summary="Tolman's cross maze: three goal arms behind a curtain, goal 2 held out",
+    ),
+    MazeSpec(
+        "Tolman/Playroom-v0", "tolman.mazes.playroom:PlayroomEnv", 1000,
+        EvalSplit(kwargs={"split": "eval"}, split="eval"),  # goal cells never trained on
+        family="maze", budget=_MAZE_BUDGET,
+        summary="a toddler playroom: 20-40 toys between a blue spawn zone and a red goal zone",
+    ),
+    MazeSpec(
+        "Tolman/RoomSeen-v0", "tolman.mazes.two_object_room:TwoObjectRoomEnv", 50,
+        EvalSplit("Tolman/RoomUnseen-v0", split="unseen"), kwargs={"wall_set": "seen"},
+        family="room", budget=_ROOM_BUDGET,
+        summary="ViZDoom-like room: touch the target of a card and a skull (seen wall textures)",
+    ),
+    MazeSpec(
+        "Tolman/RoomUnseen-v0", "tolman.mazes.two_object_room:TwoObjectRoomEnv", 50,
+        EvalSplit("Tolman/RoomSeen-v0", split="seen"), kwargs={"wall_set": "unseen"},
+        family="room", budget=_ROOM_BUDGET,
+        summary="the same task with three wall textures never shown in Seen",
+    ),
 )
+
+_SPECS: dict[str, MazeSpec] = {}
+
+
+def register_specs(new: Iterable[MazeSpec]) -> None:
+    """Register several specs at once; their eval splits may name each other (RoomSeen <-> RoomUnseen).
+
+    :raises ValueError: a duplicate id, an eval split naming an id that is neither registered nor in ``new``,
+        or a ``layout`` kwarg that does not parse (the message names the file and line). Nothing is registered
+        when any spec is rejected.
+    """
+    batch = list(new)
+    ids = [s.id for s in batch]
+    for spec in batch:
+        if not isinstance(spec, MazeSpec):
+            raise ValueError(f"register_specs takes MazeSpec records, got {spec!r}")
+        if spec.id in _SPECS or spec.id in gym.registry or ids.count(spec.id) > 1:
+            raise ValueError(f"env id {spec.id!r} is already registered; give a new version, e.g. -v1")
+    for spec in batch:
+        target = spec.eval_split.env_id
+        if target is not None and target not in ids and target not in _SPECS and target not in gym.registry:
+            raise ValueError(f"{spec.id}: eval_split names unknown env id {target!r}; register it first")
+        layout = spec.kwargs.get("layout")
+        if isinstance(layout, str):
+            from tolman.layout import load_layout
+
+            load_layout(layout)  # a bad layout fails here, naming its file and line, not in a worker later
+    for spec in batch:
+        gym.register(id=spec.id, entry_point=spec.entry_point, max_episode_steps=spec.max_episode_steps,
+                     kwargs=dict(spec.kwargs))
+        _SPECS[spec.id] = spec
+
+
+def register(
+    id: str,
+    entry_point: str,
+    *,
+    max_episode_steps: int,
+    eval_split: EvalSplit,
+    kwargs: dict[str, Any] | None = None,
+    family: str = "maze",
+    budget: TransitionBudget | None = None,
+    summary: str = "",
+) -> MazeSpec:
+    """Register one benchmark env with Gymnasium and with tolman (the fields are :class:`MazeSpec`'s).
+
+    ``eval_split`` is required: a held-out split, or ``EvalSplit.training_env()`` to say explicitly that the env
+    is evaluated on itself (the trainer records and warns about that).
+
+    :raises ValueError: see :func:`register_specs`, and any invalid field.
+    """
+    spec = MazeSpec(id, entry_point, max_episode_steps, eval_split, kwargs=dict(kwargs or {}), family=family,
+                    budget=budget, summary=summary)
+    register_specs([spec])
+    return spec
+
+
+def register_envs() -> None:
+    """Register the built-in envs; idempotent so re-imports and spawned workers are safe."""
+    if not all(spec.id in _SPECS for spec in BUILTIN_SPECS):
+        register_specs(s for s in BUILTIN_SPECS if s.id not in _SPECS)
+
+
+def resolve_env_id(env_id: str) -> str:
+    """The bare id of ``env_id``, importing ``module`` first for Gymnasium's ``module:Id`` form.
+
+    :raises ValueError: the module does not import.
+    """
+    module, sep, bare = env_id.rpartition(":")
+    if not sep:
+        return env_id
+    try:
+        importlib.import_module(module)
+    except ImportError as exc:
+        raise ValueError(f"env {env_id!r}: cannot import module {module!r} ({exc})") from None
+    return bare
+
+
+def get_spec(env_id: str) -> MazeSpec | None:
+    """The :class:`MazeSpec` of ``env_id`` (``module:Id`` accepted), or None for ids registered only with
+    Gymnasium (e.g. test fakes)."""
+    return _SPECS.get(resolve_env_id(env_id))
+
+
+def specs() -> list[MazeSpec]:
+    """Every registered spec: the built-ins first, then user specs in registration order."""
+    return list(_SPECS.values())
 
 
 def env_ids() -> list[str]:
     """Every registered tolman id, in registry order."""
-    return [spec[0] for spec in ENV_SPECS]
+    return list(_SPECS)
 
 
-def register_envs() -> None:
-    """Register all tolman envs; idempotent so re-imports and spawned workers are safe."""
-    for env_id, entry_point, max_steps, kwargs in ENV_SPECS:
-        if env_id in registry:
-            continue
-        register(id=env_id, entry_point=entry_point, max_episode_steps=max_steps, kwargs=kwargs)
+def check_ids(ids: Iterable[str], flag: str = "--ids") -> list[str]:
+    """Bare ids of ``ids`` (``module:Id`` imports the module first), each registered with tolman.
+
+    :raises ValueError: naming ``flag`` and the unknown ids, listing the known ones.
+    """
+    resolved = [resolve_env_id(i) for i in ids]
+    bad = [i for i in resolved if i not in _SPECS]
+    if bad:
+        raise ValueError(f"{flag}: unknown env id(s) {', '.join(bad)}; known: {', '.join(_SPECS)} (an id from "
+                         "your own module is written module:Id)")
+    return resolved

@@ -30,6 +30,8 @@ from dataclasses import dataclass
 from decimal import Decimal, InvalidOperation
 from typing import Any
 
+from tolman.potentials import REWARD_MODES
+
 __all__ = [
     "BUILTIN_SCHEDULES",
     "INTRINSIC_STAGES",
@@ -40,9 +42,8 @@ __all__ = [
     "uses_c_points",
 ]
 
-#: Reward modes a stage may name. Every mode here must be accepted by the envs' ``reward=`` kwarg and
-#: ``set_reward``; the tuple is the single place to grow when an env gains a new mode.
-STAGE_MODES: tuple[str, ...] = ("sparse", "dense")
+#: Reward modes a stage may name: the envs' own (:data:`tolman.potentials.REWARD_MODES`), not a copy.
+STAGE_MODES: tuple[str, ...] = REWARD_MODES
 
 #: Single-stage names that are not reward modes themselves: name -> (env reward mode, intrinsic bonus).
 #: RND keeps the env's task reward sparse and adds its bonus on the learner side, so the env only ever

@@ -24,10 +24,9 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-__all__ = ["FAKE_REWARD_MODES", "FakeMazeEnv"]
+from tolman.potentials import check_reward_mode
 
-#: Reward modes the fake accepts (the same as :data:`tolman.schedules.STAGE_MODES` today).
-FAKE_REWARD_MODES: tuple[str, ...] = ("sparse", "dense")
+__all__ = ["FakeMazeEnv"]
 
 
 class FakeMazeEnv(gym.Env[np.ndarray, np.int64]):
@@ -96,8 +95,7 @@ class FakeMazeEnv(gym.Env[np.ndarray, np.int64]):
 
     @staticmethod
     def _check_mode(mode: str) -> None:
-        if mode not in FAKE_REWARD_MODES:
-            raise ValueError(f"unknown reward mode {mode!r}; expected one of {FAKE_REWARD_MODES}")
+        check_reward_mode(mode)  # the same vocabulary as the real envs
 
     def set_reward(self, mode: str) -> None:
         """Use reward ``mode`` from the next ``reset()`` on; the running episode keeps its mode."""

@@ -91,16 +91,16 @@ class World:
             self._textures[key] = self.client.loadTexture(key)
         return self._textures[key]
 
-    def add_mesh(self, mesh: MeshData, texture: int | None = None, rgba: tuple[float, ...] = (1, 1, 1, 1),
+    def add_mesh(self, mesh: MeshData, texture: int | None = None,
                  position: tuple[float, float, float] = _PARKING) -> int:
         """Create a visual-only body from ``mesh``, parked below the floor until an episode places it."""
         key = (tuple(mesh.vertices), tuple(mesh.indices), tuple(mesh.uvs), tuple(mesh.normals))
         vertices, indices, uvs, normals = _MESH_ARGS.setdefault(key, key)
         vs = self.client.createVisualShape(
-            pb.GEOM_MESH, vertices=vertices, indices=indices, uvs=uvs, normals=normals, rgbaColor=list(rgba),
+            pb.GEOM_MESH, vertices=vertices, indices=indices, uvs=uvs, normals=normals, rgbaColor=[1, 1, 1, 1],
         )
         body = self.client.createMultiBody(baseMass=0, baseVisualShapeIndex=vs, basePosition=list(position))
-        self._rgba[body] = tuple(rgba)
+        self._rgba[body] = (1.0, 1.0, 1.0, 1.0)
         if texture is not None:
             self.client.changeVisualShape(body, -1, textureUniqueId=texture)
         return body
