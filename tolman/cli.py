@@ -16,6 +16,7 @@ SUBCOMMANDS: tuple[tuple[str, str], ...] = (
     ("tolman.gallery", "add_gallery_parser"),
     ("tolman.agents.train_cli", "add_train_parser"),
     ("tolman.agents.curves", "add_curves_parser"),
+    ("tolman.probes.cli", "add_probe_parser"),
 )
 
 

@@ -1,0 +1,317 @@
+"""The public loader: everything a probe (or a notebook) needs from a RUN_DIR, and nothing else.
+
+::
+
+    from tolman.probes import load_run
+    run = load_run("runs/roomseen-s2d")                  # manifest, checkpoints in order
+    agent = run.load(run.steps[-1]); env = run.make_env()  # a model and the run's env, recorded kwargs
+
+Envs are built only from what the manifest records (``env.id``/``env.kwargs``, ``eval_env.id``/``eval_env.kwargs``);
+an id may be Gymnasium's ``module:Id`` form, which ``gym.make`` imports. Loading never writes: a checkpoint is read
+into memory and the file is left as it was.
+"""
+
+from __future__ import annotations
+
+import json
+import pickle
+import re
+import sys
+import zipfile
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass
+from functools import cached_property
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+from sb3_contrib import RecurrentPPO
+from stable_baselines3.common.preprocessing import is_image_space, is_image_space_channels_first
+from stable_baselines3.common.vec_env import VecTransposeImage
+from tqdm import tqdm
+
+import tolman  # noqa: F401  (registers the Tolman/* ids)
+from tolman.agents.checkpoints import list_checkpoints
+
+__all__ = ["Agent", "CheckpointError", "ProbeRun", "Transition", "learner_observation_space", "load_run"]
+
+_NAME = re.compile(r"^step_(\d+)\.zip$")
+#: Members every SB3 model zip has; a zip without them is not a checkpoint.
+_REQUIRED = ("data", "policy.pth")
+#: VecNormalize statistics saved inside a checkpoint by ``tolman train`` (see ``agents/checkpoints.py``).
+_VECNORM = "tolman_vecnormalize.pkl"
+
+
+class CheckpointError(ValueError):
+    """A checkpoint that cannot be probed: unreadable, not a RecurrentPPO zip, or trained on other spaces."""
+
+
+@dataclass(frozen=True)
+class Transition:
+    """One reward switch of a run: the schedule's step ``nominal`` and the steps at which the first and the
+    last env actually switched (``first``/``last``; equal to ``nominal`` when the manifest records none)."""
+
+    stage: int
+    mode: str
+    nominal: int
+    first: int
+    last: int
+
+
+@dataclass
+class Agent:
+    """A loaded checkpoint: the model, its step, and the observation normaliser it was trained with."""
+
+    step: int
+    path: Path
+    model: RecurrentPPO
+    vecnormalize: Any | None = None
+
+    def prepare_obs(self, obs: Any) -> Any:
+        """Raw env observations (one or a batch) as the learner saw them (VecNormalize applied if it was used)."""
+        if self.vecnormalize is not None and getattr(self.vecnormalize, "norm_obs", False):
+            return self.vecnormalize.normalize_obs(obs)
+        return obs
+
+    def normalize_reward(self, reward: np.ndarray) -> np.ndarray:
+        """Rewards scaled as the learner saw them (VecNormalize's ``norm_reward``), else unchanged."""
+        if self.vecnormalize is not None and getattr(self.vecnormalize, "norm_reward", False):
+            return np.asarray(self.vecnormalize.normalize_reward(reward))
+        return reward
+
+
+def learner_observation_space(space: gym.Space) -> gym.Space:
+    """The observation space a SB3 learner stores for an env with ``space``: channel-last images become
+    channel-first, as ``VecTransposeImage`` does when SB3 wraps the env."""
+    if isinstance(space, spaces.Dict):
+        needs = any(is_image_space(s) and not is_image_space_channels_first(s) for s in space.spaces.values())
+        if not needs:
+            return space
+        return spaces.Dict({k: (VecTransposeImage.transpose_space(s, k) if is_image_space(s) else s)
+                            for k, s in space.spaces.items()})
+    if is_image_space(space) and not is_image_space_channels_first(space):
+        return VecTransposeImage.transpose_space(space)
+    return space
+
+
+def _one_line(exc: BaseException) -> str:
+    text = str(exc).strip().splitlines()
+    return f"{type(exc).__name__}: {text[0]}" if text else type(exc).__name__
+
+
+def warn(message: str) -> None:
+    """A one-line warning on stderr (a skipped checkpoint, a fallback trajectory)."""
+    print(f"tolman: warning: {message}", file=sys.stderr, flush=True)
+
+
+class ProbeRun:
+    """A RUN_DIR written by ``tolman train``, opened read-only.
+
+    :ivar run_dir: the directory.
+    :ivar manifest: ``manifest.json`` as a dict.
+    :ivar checkpoints: ``(step, path)`` of every ``checkpoints/step_<N>.zip``, oldest first.
+    """
+
+    def __init__(self, run_dir: Path, manifest: dict[str, Any], checkpoints: list[tuple[int, Path]]) -> None:
+        self.run_dir = Path(run_dir)
+        self.manifest = manifest
+        self.checkpoints = checkpoints
+
+    # ------------------------------------------------------------------------------------------ facts
+    @property
+    def name(self) -> str:
+        return str(self.manifest.get("run_name") or self.run_dir.name)
+
+    @property
+    def label(self) -> str:
+        """``run name (schedule)``, for legends."""
+        schedule = (self.manifest.get("schedule") or {}).get("spec") or (self.manifest.get("config") or {}).get(
+            "schedule")
+        return f"{self.name} ({schedule})" if schedule else self.name
+
+    @property
+    def steps(self) -> list[int]:
+        return [step for step, _ in self.checkpoints]
+
+    @property
+    def env_id(self) -> str:
+        return str(self.manifest["env"]["id"])
+
+    @property
+    def seed(self) -> int:
+        return int(self.manifest.get("seed", 0))
+
+    @property
+    def probe_dir(self) -> Path:
+        """Where probes write their files: ``RUN_DIR/probes``."""
+        return self.run_dir / "probes"
+
+    def env_spec(self, split: str = "train") -> tuple[str, dict[str, Any]]:
+        """``(id, kwargs)`` of the training env (``split="train"``) or its held-out split (``"eval"``)."""
+        if split == "train":
+            entry = self.manifest["env"]
+        elif split == "eval":
+            entry = self.manifest.get("eval_env") or self.manifest["env"]
+        else:
+            raise ValueError(f"split must be 'train' or 'eval', got {split!r}")
+        return str(entry["id"]), dict(entry.get("kwargs") or {})
+
+    def make_env(self, split: str = "train", **overrides: Any) -> gym.Env:
+        """The run's env (or its held-out split) with the recorded kwargs, ``overrides`` on top
+        (e.g. ``reward="dense"``)."""
+        env_id, kwargs = self.env_spec(split)
+        return gym.make(env_id, **{**kwargs, **overrides})
+
+    def make_eval_env(self, **overrides: Any) -> gym.Env:
+        return self.make_env("eval", **overrides)
+
+    @cached_property
+    def spaces(self) -> tuple[gym.Space, gym.Space]:
+        """``(observation, action)`` spaces a learner on this run's env has (images channel-first)."""
+        env = self.make_env()
+        try:
+            return learner_observation_space(env.observation_space), env.action_space
+        finally:
+            env.close()
+
+    def transitions(self) -> list[Transition]:
+        """Reward switches from the manifest: the schedule's ``switch_steps`` and the recorded ``stage_switches``."""
+        schedule = self.manifest.get("schedule") or {}
+        stages = list(schedule.get("stages") or [])
+        switches = self.manifest.get("stage_switches") or []
+        out = []
+        for k, nominal in enumerate(schedule.get("switch_steps") or [], start=1):
+            actual = [int(e["step"]) for e in switches if int(e.get("stage", -1)) == k]
+            mode = stages[k] if k < len(stages) else "?"
+            out.append(Transition(k, mode, int(nominal), min(actual, default=int(nominal)),
+                                  max(actual, default=int(nominal))))
+        return out
+
+    # ------------------------------------------------------------------------------------------ loading
+    def checkpoint_path(self, step: int) -> Path:
+        for s, path in self.checkpoints:
+            if s == step:
+                return path
+        raise ValueError(f"{self.run_dir} has no checkpoint at step {step}; it has {self.steps}")
+
+    def load(self, checkpoint: int | Path) -> Agent:
+        """Load a checkpoint (a step of this run, or a path) for probing.
+
+        :raises CheckpointError: the zip is unreadable or corrupt, is not a RecurrentPPO model, or was trained
+            on observation/action spaces other than this run's env.
+        """
+        path = self.checkpoint_path(checkpoint) if isinstance(checkpoint, int) else Path(checkpoint)
+        match = _NAME.match(path.name)
+        step = int(match.group(1)) if match else -1
+        try:
+            with zipfile.ZipFile(path) as archive:
+                bad = archive.testzip()  # CRC of every member: catches truncation and bit rot
+                if bad is not None:
+                    raise zipfile.BadZipFile(f"member {bad!r} fails its CRC check")
+                names = set(archive.namelist())
+                missing = [m for m in _REQUIRED if m not in names]
+                if missing:
+                    raise zipfile.BadZipFile(f"missing {', '.join(missing)}")
+                vecnormalize = pickle.loads(archive.read(_VECNORM)) if _VECNORM in names else None
+            model = RecurrentPPO.load(path, device="cpu", print_system_info=False)
+        except Exception as exc:  # any failure to read means "not a usable checkpoint"
+            raise CheckpointError(f"checkpoint {path} is unreadable ({_one_line(exc)})") from None
+        obs_space, action_space = self.spaces
+        if model.observation_space != obs_space or model.action_space != action_space:
+            raise CheckpointError(
+                f"checkpoint {path} was trained on other spaces than {self.env_id} "
+                f"(observations {model.observation_space} vs {obs_space}, actions {model.action_space} vs "
+                f"{action_space})"
+            )
+        return Agent(step=step, path=path, model=model, vecnormalize=vecnormalize)
+
+    def load_model(self, checkpoint: int | Path) -> RecurrentPPO:
+        """Just the model of :meth:`load`."""
+        return self.load(checkpoint).model
+
+    def load_newest(self) -> Agent:
+        """The newest checkpoint that loads; each newer bad one is reported and skipped.
+
+        :raises CheckpointError: none loads (the message names the newest one's problem).
+        """
+        errors = []
+        for step in reversed(self.steps):
+            try:
+                return self.load(step)
+            except CheckpointError as exc:
+                errors.append(str(exc))
+                warn(f"skipping {exc}")
+        raise CheckpointError(f"no usable checkpoint in {self.run_dir}: {errors[0]}")
+
+    def iter_load(self, steps: Sequence[int], desc: str, progress: bool = True) -> Iterator[Agent]:
+        """Load each of ``steps`` in turn under a progress bar; a bad checkpoint is reported and skipped.
+
+        :raises CheckpointError: none of them loads.
+        """
+        loaded = 0
+        first_error = None
+        for step in tqdm(steps, desc=f"{desc} {self.name}", unit="ckpt", disable=not progress, leave=False):
+            try:
+                agent = self.load(step)
+            except CheckpointError as exc:
+                warn(f"skipping {exc}")
+                first_error = first_error or str(exc)
+                continue
+            loaded += 1
+            yield agent
+        if not loaded:
+            raise CheckpointError(f"no usable checkpoint in {self.run_dir}: {first_error}")
+
+    def select(self, spec: str = "all") -> list[int]:
+        """Steps chosen by ``--checkpoints``: ``all``, ``last``, ``first,last``, ``every:K`` (every K-th, and the
+        last) or a comma list of steps."""
+        steps = self.steps
+        spec = spec.strip()
+        if spec == "all":
+            return steps
+        if spec.startswith("every:"):
+            k = spec.removeprefix("every:")
+            if not k.isdigit() or int(k) < 1:
+                raise ValueError(f"--checkpoints every:K needs a positive int K, got {spec!r}")
+            chosen = steps[:: int(k)]
+            return chosen + ([steps[-1]] if steps[-1] not in chosen else [])
+        chosen: list[int] = []
+        for part in spec.split(","):
+            part = part.strip()
+            if part == "first":
+                value = steps[0]
+            elif part == "last":
+                value = steps[-1]
+            elif part.isdigit():
+                value = int(part)
+                if value not in steps:
+                    raise ValueError(f"--checkpoints: {self.run_dir} has no checkpoint at step {value}; it has "
+                                     f"{steps}")
+            else:
+                raise ValueError(f"--checkpoints must be all, last, first, every:K or comma-separated steps, "
+                                 f"got {spec!r}")
+            if value not in chosen:
+                chosen.append(value)
+        return sorted(chosen)
+
+
+def load_run(run_dir: str | Path) -> ProbeRun:
+    """Open a RUN_DIR: its manifest and its checkpoints in step order (nothing is loaded yet).
+
+    :raises ValueError: no ``manifest.json``, an unreadable one, or no ``checkpoints/step_<N>.zip``.
+    """
+    run_dir = Path(run_dir)
+    path = run_dir / "manifest.json"
+    if not path.is_file():
+        raise ValueError(f"RUN_DIR {run_dir} has no manifest.json (not a tolman train RUN_DIR)")
+    try:
+        manifest = json.loads(path.read_text())
+        manifest["env"]["id"]
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise ValueError(f"RUN_DIR {run_dir}: cannot read manifest.json ({_one_line(exc)})") from None
+    found = list_checkpoints(run_dir)
+    if not found:
+        raise ValueError(f"RUN_DIR {run_dir} has no checkpoints (checkpoints/step_<N>.zip)")
+    return ProbeRun(run_dir, manifest, sorted(found))

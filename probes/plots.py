@@ -1,0 +1,73 @@
+"""Figures shared by the probes: curves over checkpoints with each run's reward switches marked, atomic PNG writes."""
+
+from __future__ import annotations
+
+import io
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+
+from tolman.atomic import write_bytes_atomic  # noqa: E402
+from tolman.probes.loader import Transition  # noqa: E402
+
+__all__ = ["Series", "colours", "curve_figure", "mark_transitions", "save_figure"]
+
+#: Small PNGs for the README (< 200 KB each).
+DPI = 90
+
+
+@dataclass(frozen=True)
+class Series:
+    """One run's curve: ``label``, x = checkpoint steps, y = values, and the run's reward switches."""
+
+    label: str
+    steps: Sequence[float]
+    values: Sequence[float]
+    transitions: Sequence[Transition] = ()
+
+
+def colours() -> list[str]:
+    return list(plt.rcParams["axes.prop_cycle"].by_key()["color"]) * 4
+
+
+def save_figure(fig: Any, path: Path, dpi: int = DPI) -> Path:
+    """Write ``fig`` as PNG atomically and close it."""
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format="png", dpi=dpi)
+    plt.close(fig)
+    return write_bytes_atomic(Path(path), buffer.getvalue())
+
+
+def mark_transitions(ax: Any, transitions: Sequence[Transition], colour: str = "0.3", label: str | None = None) -> None:
+    """A dashed line at each scheduled switch step, and a band from the first to the last env's actual switch."""
+    for i, tr in enumerate(transitions):
+        ax.axvline(tr.nominal, color=colour, linestyle="--", linewidth=1.1, alpha=0.8,
+                   label=(label or f"switch to {tr.mode}") if i == 0 else None)
+        if tr.last > tr.first:
+            ax.axvspan(tr.first, tr.last, color=colour, alpha=0.12, linewidth=0)
+
+
+def curve_figure(series: Sequence[Series], ylabel: str, title: str, path: Path, *, ylim: tuple[float, float] | None
+                 = None, reference: tuple[str, float] | None = None) -> Path:
+    """One line per run over checkpoint steps, each run's switches in its own colour."""
+    fig, ax = plt.subplots(figsize=(6.4, 3.6))
+    for s, colour in zip(series, colours(), strict=False):
+        ax.plot(s.steps, s.values, marker="o", markersize=3.5, color=colour, label=s.label)
+        mark_transitions(ax, s.transitions, colour, f"{s.label}: switch" if len(series) > 1 else None)
+    if reference is not None:
+        ax.axhline(reference[1], color="0.4", linestyle=":", linewidth=1.2, label=reference[0])
+    ax.set_xlabel("env steps (checkpoint)")
+    ax.set_ylabel(ylabel)
+    if ylim is not None:
+        ax.set_ylim(*ylim)
+    ax.set_title(title, fontsize=10)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7, loc="best")
+    fig.tight_layout()
+    return save_figure(fig, path)
