@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from tolman.agents.checkpoints import Checkpoint, find_valid_checkpoint, list_checkpoints
+from tolman.agents.run_lock import LOCK_NAME
 from tolman.agents.runfiles import read_csv
 
 __all__ = ["IDENTITY", "ResumePoint", "read_manifest", "resume_point", "run_identity"]
@@ -84,6 +85,13 @@ def read_manifest(path: Path) -> dict[str, Any] | None:
         raise ValueError(f"cannot read {path}: {exc}") from None
 
 
+def _run_files(run_dir: Path) -> list[Path]:
+    """What RUN_DIR holds besides its lock file (which the lock itself creates)."""
+    if not run_dir.is_dir():
+        return []
+    return [p for p in run_dir.iterdir() if p.name != LOCK_NAME]
+
+
 def _check_same_run(old: dict[str, Any], identity: dict[str, Any], run_dir: Path) -> None:
     for key in IDENTITY:
         if old.get("config", {}).get(key) != identity[key]:
@@ -114,7 +122,7 @@ def resume_point(run_dir: Path, identity: dict[str, Any], *, resume: bool, n_env
         _check_same_run(old, identity, run_dir)
         if n_envs is not None and n_envs != old.get("n_envs"):
             raise ValueError(f"{run_dir} was trained with n_envs={old.get('n_envs')}; resume needs the same")
-    elif run_dir.exists() and any(run_dir.iterdir()) and not resume:
+    elif _run_files(run_dir) and not resume:
         raise ValueError(f"{run_dir} exists and is not empty but has no manifest.json; choose another --out")
 
     if old is None:

@@ -42,6 +42,7 @@ from tolman.agents.manifest import initial_manifest, now_iso
 from tolman.agents.recipes import Recipe, load_recipe
 from tolman.agents.resume import ResumePoint, resume_point, run_identity
 from tolman.agents.rnd import RNDCallback, RNDRewardWrapper
+from tolman.agents.run_lock import run_dir_lock
 from tolman.agents.runfiles import atomic_write_json
 from tolman.agents.schedule_callback import RewardScheduleCallback
 from tolman.agents.transition_points import schedule_for_env
@@ -393,8 +394,10 @@ def train(config: TrainConfig, *, callbacks: Sequence[BaseCallback] = ()) -> Tra
 
     :param callbacks: extra SB3 callbacks, run after the trainer's own (which include the reward schedule).
 
-    :raises ValueError: bad configuration (unknown env / schedule / recipe, negative steps, a RUN_DIR that
-        holds a different run, or an existing run without ``resume``), before any env is started.
+    :raises ValueError: bad configuration (unknown env / schedule / recipe, negative steps, env kwargs the env
+        rejects, a RUN_DIR that holds a different run, an existing run without ``resume``), before any env
+        worker is started; :class:`~tolman.agents.run_lock.RunDirLocked` (a ``ValueError``) if another process
+        is training the RUN_DIR.
     """
     cfg = config
     _validate(cfg)
@@ -404,22 +407,33 @@ def train(config: TrainConfig, *, callbacks: Sequence[BaseCallback] = ()) -> Tra
     run_dir = Path(cfg.out) if cfg.out is not None else default_run_dir(cfg.env_id, cfg.schedule, cfg.seed)
     env_kwargs = learner_env_kwargs(env_id, recipe.gamma, recipe.env_kwargs, cfg.env_kwargs)
 
-    point = resume_point(run_dir, run_identity(cfg), resume=cfg.resume, n_envs=cfg.n_envs)
-    if point.complete:
-        old = point.old or {}
-        print(f"tolman: {run_dir} is already complete at step {old.get('num_timesteps')}; not re-running",
-              file=sys.stderr)
-        return TrainResult(run_dir, "complete", int(old.get("num_timesteps", 0)), old.get("steps_per_s"), old)
-    torch.set_num_threads(cfg.torch_threads or 1)
-    device = _device(cfg.device)
-    run_dir.mkdir(parents=True, exist_ok=True)
-    run = _begin_session(cfg, env_id, env_kwargs, recipe, schedule, point, device)
+    with run_dir_lock(run_dir):  # one writer per RUN_DIR, from the first read of it to the last write
+        point = resume_point(run_dir, run_identity(cfg), resume=cfg.resume, n_envs=cfg.n_envs)
+        if point.complete:
+            return _already_complete(point)
+        torch.set_num_threads(cfg.torch_threads or 1)
+        device = _device(cfg.device)
+        run = _begin_session(cfg, env_id, env_kwargs, recipe, schedule, point, device)
+        return _run_session(run, env_id, env_kwargs, recipe, point, device, callbacks)
 
+
+def _already_complete(point: ResumePoint) -> TrainResult:
+    old = point.old or {}
+    print(f"tolman: {point.run_dir} is already complete at step {old.get('num_timesteps')}; not re-running",
+          file=sys.stderr)
+    return TrainResult(point.run_dir, "complete", int(old.get("num_timesteps", 0)), old.get("steps_per_s"), old)
+
+
+def _run_session(
+    run: _Run, env_id: str, env_kwargs: dict[str, Any], recipe: Recipe, point: ResumePoint, device: str,
+    callbacks: Sequence[BaseCallback],
+) -> TrainResult:
+    """Envs, model, logger and hooks, then learn; whatever ends the session is recorded in the manifest."""
     venv: VecEnv | None = None
     try:
         venv = build_vec_env_stack(run, env_id, env_kwargs, recipe, point)
         model = _build_model(run, venv, recipe, point.ckpt, device)
-        _attach_logger(model, run_dir, point.progress_rows())
+        _attach_logger(model, run.run_dir, point.progress_rows())
         hooks = _callbacks(run, recipe, point, callbacks)
         return _learn(run, hooks, rollout=recipe.n_steps * venv.num_envs, resumed=point.ckpt is not None)
     except BaseException as exc:

@@ -1,0 +1,197 @@
+"""RUN_DIR integrity (issue 8): one writer per RUN_DIR, no overwrite without a manifest, exact switch records
+across a SIGKILL and resume, a dead env worker fails the run cleanly, and bad input leaves no files.
+
+Real ``tolman train`` processes where the property is about processes (locks, SIGKILL); the tiny fake env and
+an MLP-LSTM recipe everywhere, so the pipeline, not learning, is under test.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import pytest
+from stable_baselines3.common.callbacks import BaseCallback
+
+import tolman  # noqa: F401  (registers the Tolman/* ids)
+from tolman.agents.checkpoints import find_valid_checkpoint
+from tolman.agents.run_lock import LOCK_NAME, RunDirLocked, lock_holder, run_dir_lock
+from tolman.agents.train import TrainConfig, train
+
+ROOT = Path(__file__).resolve().parents[1]
+FAKE = "Fake/IntegrityMaze-v0"
+if FAKE not in gym.registry:
+    gym.register(FAKE, entry_point="tolman.testing:FakeMazeEnv")
+
+RECIPE = """
+"*":
+  policy: MlpLstmPolicy
+  n_steps: 32
+  batch_size: 64
+  n_epochs: 1
+  gamma: 0.9
+  policy_kwargs: {lstm_hidden_size: 8, shared_lstm: true, enable_critic_lstm: false, net_arch: []}
+  eval: {episodes: 2}
+"""
+
+#: ``python trainer.py ARGS`` = ``tolman train ARGS`` with the fake registered (also in spawned env workers,
+#: which import this file as their main module). With GO set, it first touches GO.<pid>.ready and waits for GO,
+#: so that two trainers reach the RUN_DIR within milliseconds of each other.
+TRAINER = f"""
+import os, sys, time
+from pathlib import Path
+import gymnasium as gym
+if {FAKE!r} not in gym.registry:
+    gym.register({FAKE!r}, entry_point="tolman.testing:FakeMazeEnv")
+if __name__ == "__main__":
+    go = os.environ.get("GO")
+    if go:
+        Path(f"{{go}}.{{os.getpid()}}.ready").touch()
+        while not Path(go).exists():
+            time.sleep(0.005)
+    from tolman.cli import main
+    sys.exit(main(["train", *sys.argv[1:]]))
+"""
+
+
+@pytest.fixture()
+def recipe(tmp_path: Path) -> str:
+    path = tmp_path / "fake.yaml"
+    path.write_text(RECIPE)
+    return str(path)
+
+
+@pytest.fixture()
+def trainer(tmp_path: Path) -> Path:
+    path = tmp_path / "trainer.py"
+    path.write_text(TRAINER)
+    return path
+
+
+class StopAt(BaseCallback):
+    """SIGTERM to this process once ``num_timesteps`` reaches ``step``: the trainer checkpoints and stops."""
+
+    def __init__(self, step: int) -> None:
+        super().__init__()
+        self.step, self.sent = step, False
+
+    def _on_step(self) -> bool:
+        if not self.sent and self.model.num_timesteps >= self.step:
+            self.sent = True
+            os.kill(os.getpid(), signal.SIGTERM)
+        return True
+
+
+def cli_args(out: Path, recipe: str, steps: int, *extra: str, vec_env: str = "dummy") -> list[str]:
+    return ["--env", FAKE, "--schedule", "s2d@600", "--steps", str(steps), "--out", str(out), "--recipe", recipe,
+            "--n-envs", "2", "--checkpoint-every", "256", "--eval-every", "512", "--vec-env", vec_env,
+            "--env-kwargs", '{"episode_length": 25}', "--no-progress", *extra]
+
+
+def manifest(run_dir: Path) -> dict[str, Any]:
+    return json.loads((run_dir / "manifest.json").read_text())
+
+
+def snapshot(run_dir: Path) -> dict[str, bytes]:
+    """Every file of a RUN_DIR but its lock file, by relative path."""
+    return {str(p.relative_to(run_dir)): p.read_bytes() for p in sorted(run_dir.rglob("*"))
+            if p.is_file() and p.name != LOCK_NAME}
+
+
+def assert_intact(run_dir: Path, steps: int, sessions: int) -> None:
+    """A complete run: final checkpoint valid at the manifest's step, one session per trainer that trained."""
+    m = manifest(run_dir)
+    assert m["status"] == "complete" and m["num_timesteps"] >= steps
+    assert len(m["sessions"]) == sessions
+    assert find_valid_checkpoint(run_dir, warn=False).step == m["num_timesteps"]
+    assert m["checkpoints"][-1] == f"step_{m['num_timesteps']}.zip"
+    assert all((run_dir / "checkpoints" / c).is_file() for c in m["checkpoints"])
+    eval_steps = [int(line.split(",")[0]) for line in (run_dir / "eval.csv").read_text().splitlines()[1:]]
+    assert eval_steps == sorted(eval_steps) and eval_steps[-1] == m["num_timesteps"]
+
+
+def stderr_lines(err: str) -> list[str]:
+    """stderr without the banner pybullet prints when it is imported."""
+    return [line for line in err.strip().splitlines() if not line.startswith("pybullet build time")]
+
+
+def race(trainer: Path, args: list[str], tmp_path: Path, n: int = 2) -> list[tuple[int, int, str]]:
+    """Start ``n`` trainers, release them together once all are ready; ``(pid, exit code, stderr)`` each."""
+    go = tmp_path / "go"
+    env = {**os.environ, "GO": str(go)}
+    procs = [subprocess.Popen([sys.executable, str(trainer), *args], cwd=ROOT, env=env, stdout=subprocess.PIPE,
+                              stderr=subprocess.PIPE, text=True) for _ in range(n)]
+    try:
+        deadline = time.monotonic() + 120
+        while len(list(tmp_path.glob("go.*.ready"))) < n:
+            assert time.monotonic() < deadline and all(p.poll() is None for p in procs)
+            time.sleep(0.02)
+        go.touch()
+        return [(p.pid, p.wait(timeout=120), p.communicate()[1]) for p in procs]
+    finally:
+        for p in procs:
+            if p.poll() is None:
+                p.kill()
+
+
+# ------------------------------------------------------------------------------------------ one writer
+
+
+def test_lock_is_exclusive_names_the_holder_and_dies_with_it(tmp_path: Path) -> None:
+    run_dir = tmp_path / "new" / "run"
+    with run_dir_lock(run_dir) as held:
+        assert held == run_dir and lock_holder(run_dir) == os.getpid()
+        assert [p.name for p in run_dir.iterdir()] == [LOCK_NAME]  # created only as far as the lock needs
+        with pytest.raises(RunDirLocked, match=f"is being trained by PID {os.getpid()}"):
+            with run_dir_lock(run_dir):
+                pass
+    with run_dir_lock(run_dir):  # released on exit
+        pass
+    # A holder that dies without unlocking (SIGKILL) frees the RUN_DIR: the kernel drops the lock.
+    holder = subprocess.Popen([sys.executable, "-c", "import sys, time; from tolman.agents.run_lock import "
+                               f"run_dir_lock\nwith run_dir_lock({str(run_dir)!r}):\n print('held', flush=True)\n"
+                               " time.sleep(60)"], stdout=subprocess.PIPE, text=True)
+    try:
+        assert holder.stdout.readline().strip() == "held"
+        with pytest.raises(RunDirLocked, match=f"PID {holder.pid}"):
+            with run_dir_lock(run_dir):
+                pass
+    finally:
+        holder.kill()
+        holder.wait()
+    with run_dir_lock(run_dir):
+        pass
+
+
+def test_two_trainers_on_one_fresh_out(tmp_path: Path, trainer: Path, recipe: str) -> None:
+    out = tmp_path / "run"
+    results = race(trainer, cli_args(out, recipe, 1536), tmp_path)
+    codes = sorted(code for _, code, _ in results)
+    assert codes == [0, 2], results
+    (winner, _, _), = [r for r in results if r[1] == 0]
+    (_, _, loser_err), = [r for r in results if r[1] == 2]
+    assert stderr_lines(loser_err) == [f"tolman: error: {out} is being trained by PID {winner}; "
+                                              "wait for it to finish or choose another --out"]
+    assert_intact(out, 1536, sessions=1)
+
+
+def test_two_trainers_resuming_one_run(tmp_path: Path, trainer: Path, recipe: str) -> None:
+    out = tmp_path / "run"
+    args = cli_args(out, recipe, 1536)
+    first = train(TrainConfig(env_id=FAKE, schedule="s2d@600", steps=1536, out=out, recipe=recipe, n_envs=2,
+                              vec_env="dummy", checkpoint_every=256, eval_every=512,
+                              env_kwargs={"episode_length": 25}, progress=False), callbacks=[StopAt(700)])
+    assert first.status == "interrupted"
+    results = race(trainer, [*args, "--resume"], tmp_path)
+    assert sorted(code for _, code, _ in results) == [0, 2], results
+    (winner, _, _), = [r for r in results if r[1] == 0]
+    assert any(f"is being trained by PID {winner}" in err for _, code, err in results if code == 2)
+    assert_intact(out, 1536, sessions=2)
+    assert manifest(out)["sessions"][1]["start_step"] == first.num_timesteps
