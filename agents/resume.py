@@ -82,7 +82,8 @@ def read_manifest(path: Path) -> dict[str, Any] | None:
     try:
         return json.loads(path.read_text())
     except (OSError, ValueError) as exc:
-        raise ValueError(f"cannot read {path}: {exc}") from None
+        raise ValueError(f"cannot read {path}: {exc}; nothing was changed. Repair or restore it to --resume the "
+                         "run, or choose another --out") from None
 
 
 def _run_files(run_dir: Path) -> list[Path]:
@@ -90,6 +91,26 @@ def _run_files(run_dir: Path) -> list[Path]:
     if not run_dir.is_dir():
         return []
     return [p for p in run_dir.iterdir() if p.name != LOCK_NAME]
+
+
+def _refuse_files_without_manifest(run_dir: Path) -> None:
+    """A RUN_DIR with files but no manifest is never trained into, with or without ``resume``.
+
+    Its checkpoints may be the only copy of a long run, and without the manifest nothing says which run they
+    belong to (env, schedule, seed, steps, recipe); restarting from step 0 would overwrite them. The user decides.
+    """
+    files = _run_files(run_dir)
+    if not files:
+        return
+    checkpoints = list_checkpoints(run_dir)
+    if checkpoints:
+        raise ValueError(
+            f"{run_dir} holds {len(checkpoints)} checkpoint(s) (newest {checkpoints[0][1].name}) but no "
+            "manifest.json, so nothing says which run they belong to; nothing was changed. Restore manifest.json "
+            "and pass --resume, or move the RUN_DIR's files away (or choose another --out) to start a new run"
+        )
+    raise ValueError(f"{run_dir} exists and is not empty but has no manifest.json; nothing was changed; "
+                     "choose another --out")
 
 
 def _check_same_run(old: dict[str, Any], identity: dict[str, Any], run_dir: Path) -> None:
@@ -108,25 +129,24 @@ def resume_point(run_dir: Path, identity: dict[str, Any], *, resume: bool, n_env
     :param resume: the user asked to continue an existing run.
     :param n_envs: the requested ``n_envs`` (None: whatever the run has).
     :raises ValueError: the RUN_DIR holds another run, an existing run without ``resume``, a different
-        ``n_envs``, or files but no manifest.
+        ``n_envs``, an unreadable manifest, or files but no manifest (with or without ``resume``: it never
+        restarts from step 0 over existing files).
     """
     old = read_manifest(run_dir / "manifest.json")
-    if old is not None:
-        if old.get("status") == "complete":
-            return ResumePoint(run_dir, old, None)
-        if not resume:
-            raise ValueError(
-                f"{run_dir} already holds a run (status {old.get('status')!r}); pass --resume to continue it "
-                "or choose another --out"
-            )
-        _check_same_run(old, identity, run_dir)
-        if n_envs is not None and n_envs != old.get("n_envs"):
-            raise ValueError(f"{run_dir} was trained with n_envs={old.get('n_envs')}; resume needs the same")
-    elif _run_files(run_dir) and not resume:
-        raise ValueError(f"{run_dir} exists and is not empty but has no manifest.json; choose another --out")
-
     if old is None:
+        _refuse_files_without_manifest(run_dir)
         return ResumePoint(run_dir, None, None)
+    if old.get("status") == "complete":
+        return ResumePoint(run_dir, old, None)
+    if not resume:
+        raise ValueError(
+            f"{run_dir} already holds a run (status {old.get('status')!r}); pass --resume to continue it "
+            "or choose another --out"
+        )
+    _check_same_run(old, identity, run_dir)
+    if n_envs is not None and n_envs != old.get("n_envs"):
+        raise ValueError(f"{run_dir} was trained with n_envs={old.get('n_envs')}; resume needs the same")
+
     ckpt = find_valid_checkpoint(run_dir)
     if ckpt is None:
         print(f"tolman: warning: no valid checkpoint in {run_dir}; restarting from step 0", file=sys.stderr)

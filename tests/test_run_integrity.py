@@ -24,6 +24,7 @@ import tolman  # noqa: F401  (registers the Tolman/* ids)
 from tolman.agents.checkpoints import find_valid_checkpoint
 from tolman.agents.run_lock import LOCK_NAME, RunDirLocked, lock_holder, run_dir_lock
 from tolman.agents.train import TrainConfig, train
+from tolman.cli import main as cli_main
 
 ROOT = Path(__file__).resolve().parents[1]
 FAKE = "Fake/IntegrityMaze-v0"
@@ -93,6 +94,13 @@ def cli_args(out: Path, recipe: str, steps: int, *extra: str, vec_env: str = "du
     return ["--env", FAKE, "--schedule", "s2d@600", "--steps", str(steps), "--out", str(out), "--recipe", recipe,
             "--n-envs", "2", "--checkpoint-every", "256", "--eval-every", "512", "--vec-env", vec_env,
             "--env-kwargs", '{"episode_length": 25}', "--no-progress", *extra]
+
+
+def fake_config(out: Path, recipe: str, steps: int, **overrides: Any) -> TrainConfig:
+    base: dict[str, Any] = dict(env_id=FAKE, schedule="s2d@600", steps=steps, out=out, recipe=recipe, n_envs=2,
+                                vec_env="dummy", checkpoint_every=256, eval_every=512,
+                                env_kwargs={"episode_length": 25}, progress=False)
+    return TrainConfig(**{**base, **overrides})
 
 
 def manifest(run_dir: Path) -> dict[str, Any]:
@@ -185,9 +193,7 @@ def test_two_trainers_on_one_fresh_out(tmp_path: Path, trainer: Path, recipe: st
 def test_two_trainers_resuming_one_run(tmp_path: Path, trainer: Path, recipe: str) -> None:
     out = tmp_path / "run"
     args = cli_args(out, recipe, 1536)
-    first = train(TrainConfig(env_id=FAKE, schedule="s2d@600", steps=1536, out=out, recipe=recipe, n_envs=2,
-                              vec_env="dummy", checkpoint_every=256, eval_every=512,
-                              env_kwargs={"episode_length": 25}, progress=False), callbacks=[StopAt(700)])
+    first = train(fake_config(out, recipe, 1536), callbacks=[StopAt(700)])
     assert first.status == "interrupted"
     results = race(trainer, [*args, "--resume"], tmp_path)
     assert sorted(code for _, code, _ in results) == [0, 2], results
@@ -195,3 +201,23 @@ def test_two_trainers_resuming_one_run(tmp_path: Path, trainer: Path, recipe: st
     assert any(f"is being trained by PID {winner}" in err for _, code, err in results if code == 2)
     assert_intact(out, 1536, sessions=2)
     assert manifest(out)["sessions"][1]["start_step"] == first.num_timesteps
+
+
+# ------------------------------------------------------------------------------------------ no overwrite
+
+
+def test_checkpoints_without_manifest_are_never_trained_over(tmp_path: Path, recipe: str,
+                                                            capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "run"
+    assert train(fake_config(out, recipe, 1536), callbacks=[StopAt(900)]).status == "interrupted"
+    (out / "manifest.json").unlink()
+    before = snapshot(out)
+    assert any(name.startswith("checkpoints/step_") for name in before) and "eval.csv" in before
+    assert "progress.csv" in before
+    for extra in (["--resume"], []):
+        capsys.readouterr()
+        assert cli_main(["train", *cli_args(out, recipe, 1536), *extra]) == 2
+        err = stderr_lines(capsys.readouterr().err)
+        assert len(err) == 1 and err[0].startswith("tolman: error:") and "no manifest.json" in err[0], err
+        assert "Restore manifest.json and pass --resume" in err[0]
+        assert snapshot(out) == before  # byte-identical: nothing renamed, rewritten or added
