@@ -12,6 +12,8 @@ from typing import TYPE_CHECKING, Any
 
 import torch
 
+from tolman.agents.evaluation import env_episode_limit, eval_protocol
+
 if TYPE_CHECKING:
     from tolman.agents.envs import EvalSplit
     from tolman.agents.recipes import Recipe
@@ -19,10 +21,15 @@ if TYPE_CHECKING:
     from tolman.agents.train import TrainConfig
     from tolman.schedules import Schedule
 
-__all__ = ["MANIFEST_FORMAT", "git_info", "hardware_info", "initial_manifest", "now_iso", "package_versions"]
+__all__ = ["MANIFEST_FORMAT", "SWITCH_RULE", "git_info", "hardware_info", "initial_manifest", "now_iso",
+           "package_versions"]
 
 #: Version of the manifest schema below; bump it when a key changes meaning.
 MANIFEST_FORMAT = 1
+
+#: When an env's reward mode changes (RewardScheduleCallback): the paper's code switches at the first reset after
+#: T, and so do we, also under 20,000-step episodes, so PBRS's policy invariance holds for every episode.
+SWITCH_RULE = "episode_boundary: each env switches at its first episode boundary at or after T_k"
 
 _PACKAGES = (
     "tolman", "gymnasium", "pybullet", "stable-baselines3", "sb3-contrib", "torch", "numpy", "opencv-python-headless",
@@ -106,8 +113,11 @@ def initial_manifest(
     * ``env``: ``id`` (the registered id) and ``kwargs``, the final kwargs every training env was built with;
     * ``eval_env``: ``id``, ``kwargs``, ``split`` (the label in eval.csv) and ``eval_on_training_env`` (true when
       the env has no held-out split and is evaluated on its training env, which the trainer warns about);
-    * ``schedule``: the ``spec`` as given plus :meth:`Schedule.to_dict` (stages, resolved ``switch_steps``, ...)
-      and ``stage_modes_by_step``: ``[[0, mode0], [T1, mode1], ...]``;
+    * ``env.max_episode_steps``: the episode limit the training envs ran with (registered, or the
+      ``max_episode_steps`` kwarg); ``evaluation``: the evaluation protocol
+      (:meth:`tolman.agents.evaluation.EvalProtocol.to_dict`: episodes, episode and tight limits, step budget);
+    * ``schedule``: the ``spec`` as given plus :meth:`Schedule.to_dict` (stages, resolved ``switch_steps``, ...),
+      ``stage_modes_by_step``: ``[[0, mode0], [T1, mode1], ...]``, and ``switch_rule`` (:data:`SWITCH_RULE`);
     * ``ent_before``, ``ent_after``, ``seed``, ``steps``, ``n_envs``, ``vec_env``;
     * ``recipe``: the resolved recipe (:meth:`Recipe.to_dict`);
     * ``versions``, ``git``, ``hardware``: provenance (:func:`package_versions`, :func:`git_info`,
@@ -124,10 +134,12 @@ def initial_manifest(
         "format": MANIFEST_FORMAT,
         "run_name": point.run_dir.name,
         "config": dict(identity),
-        "env": {"id": env_id, "kwargs": env_kwargs},
+        "env": {"id": env_id, "kwargs": env_kwargs, "max_episode_steps": env_episode_limit(env_id, env_kwargs)},
         "eval_env": {"id": eval_split.env_id, "kwargs": {**env_kwargs, **eval_split.kwargs},
                      "split": eval_split.split, "eval_on_training_env": eval_split.split == "train"},
-        "schedule": {"spec": cfg.schedule, **schedule.to_dict(),
+        "evaluation": eval_protocol(eval_split, env_kwargs, int(cfg.eval_episodes or recipe.eval["episodes"]),
+                                    deterministic=bool(recipe.eval["deterministic"])).to_dict(),
+        "schedule": {"spec": cfg.schedule, **schedule.to_dict(), "switch_rule": SWITCH_RULE,
                      "stage_modes_by_step": [[0, schedule.stages[0]],
                                              *[[t, m] for t, m in zip(schedule.switch_steps, schedule.stages[1:],
                                                                       strict=True)]]},
