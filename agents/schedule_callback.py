@@ -58,10 +58,13 @@ class RewardScheduleCallback(BaseCallback):
     """Switch each training env's reward mode at its first episode boundary at or after each ``T_k``.
 
     :param schedule: the schedule to apply.
-    :param stage_switches: switches recorded by an earlier part of the same run (from its manifest), to
+    :param stage_switches: switches recorded by an earlier part of the same run (from its checkpoint), to
         be continued when resuming. Entries whose ``step`` is after the resumed ``num_timesteps`` are
         dropped at training start (the resumed run will re-cross and re-record them); an entry for a
-        ``(stage, env)`` pair that is already present is never added twice.
+        ``(stage, env)`` pair that is already present is never added twice. When training starts on freshly
+        reset envs (a resume), an env whose entries stop short of the stage in force switches right there
+        and is recorded at the resume step, so a run killed and resumed anywhere records the same
+        ``(stage, env)`` pairs as an uninterrupted one, each within one episode of its step there.
     :param ent_before: if given, ``model.ent_coef`` while ``num_timesteps < T_1``.
     :param ent_after: if given, ``model.ent_coef`` from ``T_1`` on (never applied by a one-stage
         schedule). The value in force when a rollout ends is the one that rollout's update uses.
@@ -174,6 +177,8 @@ class RewardScheduleCallback(BaseCallback):
                     continue  # unknowable here; the per-step info check catches a wrong mode
                 self._env_stage[i] = self._stage_for_running_episode(i, current[i], stage0)
 
+        if fresh:
+            self._record_switches_at_start(stage0, start)
         self._request(range(n_envs), self.schedule.stage_at(start + n_envs))
         self._apply_entropy()
         self._log()
@@ -266,6 +271,18 @@ class RewardScheduleCallback(BaseCallback):
                 "ignored set_reward or was built with the wrong reward= "
                 "(build envs with reward=callback.initial_mode(model.num_timesteps))"
             )
+
+    def _record_switches_at_start(self, stage0: int, start: int) -> None:
+        """Every env begins an episode at ``start`` in ``stage0``; record it where that is a switch.
+
+        It is one for an env whose records stop short of ``stage0``: a resume from a checkpoint written after
+        some ``T_k`` but before that env's boundary past it. In the interrupted session the env would have
+        switched a little later; in this timeline it switches here, and nothing else would record it.
+        """
+        for env in range(self._n_envs):
+            entered = [int(e["stage"]) for e in self.stage_switches if int(e["env"]) == env]
+            if max(entered, default=0) != stage0:
+                self._record(stage0, start, env)
 
     def _record(self, stage: int, step: int, env: int) -> None:
         if any(int(e["stage"]) == stage and int(e["env"]) == env for e in self.stage_switches):

@@ -61,6 +61,41 @@ if __name__ == "__main__":
     sys.exit(main(["train", *sys.argv[1:]]))
 """
 
+#: ``python killer.py OUT RECIPE``: trains :data:`SWITCH_RUN` into OUT and SIGKILLs itself at the first rollout
+#: start whose checkpoint (just written) has some but not all envs switched to the second stage.
+KILLER = f"""
+import json, os, signal, sys
+from pathlib import Path
+import gymnasium as gym
+if {FAKE!r} not in gym.registry:
+    gym.register({FAKE!r}, entry_point="tolman.testing:FakeMazeEnv")
+from stable_baselines3.common.callbacks import BaseCallback
+from tolman.agents.train import TrainConfig, train
+
+
+class KillBetweenSwitches(BaseCallback):
+    def _on_rollout_start(self):
+        m = json.loads((Path(sys.argv[1]) / "manifest.json").read_text())
+        just_saved = m["checkpoints"] and m["checkpoints"][-1] == f"step_{{self.model.num_timesteps}}.zip"
+        if just_saved and 0 < len(m["stage_switches"]) < m["n_envs"]:
+            os.kill(os.getpid(), signal.SIGKILL)
+
+    def _on_step(self):
+        return True
+
+
+if __name__ == "__main__":
+    config = {{**json.loads(sys.argv[3]), "out": sys.argv[1], "recipe": sys.argv[2]}}
+    config["env_kwargs"]["episode_length"] = tuple(config["env_kwargs"]["episode_length"])
+    train(TrainConfig(**config), callbacks=[KillBetweenSwitches()])
+"""
+
+#: Episodes of 30 to 150 steps: with seed 2 the envs cross T = 1000 at boundaries 160 steps apart, with
+#: checkpoints (every rollout, 64 steps) in between.
+SWITCH_RUN: dict[str, Any] = dict(env_id=FAKE, schedule="s2d@1000", steps=2048, seed=2, n_envs=2, vec_env="dummy",
+                                  checkpoint_every=64, eval_every=0, env_kwargs={"episode_length": [30, 150]},
+                                  progress=False)
+
 
 @pytest.fixture()
 def recipe(tmp_path: Path) -> str:
@@ -221,3 +256,37 @@ def test_checkpoints_without_manifest_are_never_trained_over(tmp_path: Path, rec
         assert len(err) == 1 and err[0].startswith("tolman: error:") and "no manifest.json" in err[0], err
         assert "Restore manifest.json and pass --resume" in err[0]
         assert snapshot(out) == before  # byte-identical: nothing renamed, rewritten or added
+
+
+# ------------------------------------------------------------------------------------------ switch records
+
+
+def test_switches_recorded_exactly_across_a_sigkill_and_resume(tmp_path: Path, recipe: str) -> None:
+    config = {**SWITCH_RUN, "env_kwargs": {"episode_length": (30, 150)}, "recipe": recipe}
+    reference = train(TrainConfig(**config, out=tmp_path / "whole")).manifest["stage_switches"]
+    assert {(s["stage"], s["env"]) for s in reference} == {(1, 0), (1, 1)}
+    first, last = sorted(s["step"] for s in reference)
+    assert last // 64 > first // 64  # a checkpoint between the two switches: where the kill goes
+
+    out = tmp_path / "killed"
+    killer = tmp_path / "killer.py"
+    killer.write_text(KILLER)
+    done = subprocess.run([sys.executable, str(killer), str(out), recipe, json.dumps(SWITCH_RUN)], cwd=ROOT,
+                          capture_output=True, text=True, timeout=120)
+    assert done.returncode == -signal.SIGKILL, done.stderr
+    killed = manifest(out)
+    assert killed["status"] == "running" and 0 < len(killed["stage_switches"]) < 2  # died between the switches
+    resumed_at = find_valid_checkpoint(out, warn=False).step
+    assert resumed_at == killed["num_timesteps"] >= 1000
+
+    result = train(TrainConfig(**config, out=out, resume=True))
+    assert result.status == "complete" and result.manifest["sessions"][-1]["start_step"] == resumed_at
+    switches = result.manifest["stage_switches"]
+    assert sorted((s["stage"], s["env"]) for s in switches) == sorted((s["stage"], s["env"]) for s in reference)
+    # The env that had not switched when the checkpoint was written began its first dense episode at the resume.
+    late = [s for s in switches if s not in killed["stage_switches"]]
+    assert [s["step"] for s in late] == [resumed_at] and late[0]["mode"] == "dense"
+    one_episode = 150 * SWITCH_RUN["n_envs"]  # global steps of the longest episode
+    for ref in reference:
+        (mine,) = [s for s in switches if (s["stage"], s["env"]) == (ref["stage"], ref["env"])]
+        assert abs(mine["step"] - ref["step"]) <= one_episode, (mine, ref)
