@@ -8,20 +8,14 @@ from __future__ import annotations
 import argparse
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-import torch
+from tolman.probes.defaults import RHO, TERMS
 
-from tolman.probes import actions as actions_probe
-from tolman.probes import heatmap as heatmap_probe
-from tolman.probes import landscape as landscape_probe
-from tolman.probes import map_decoding as decoding_probe
-from tolman.probes import rnn_distance as rnn_probe
-from tolman.probes import sharpness as sharpness_probe
-from tolman.probes.loader import ProbeRun, load_run
-from tolman.probes.ppo_loss import TERMS, BatchSettings
-from tolman.probes.record import plot_trajectory, record, trajectory_for
-from tolman.probes.trajectory import Trajectory, check_compatible, parse_steps_range
+if TYPE_CHECKING:
+    from tolman.probes.loader import ProbeRun
+    from tolman.probes.ppo_loss import BatchSettings
+    from tolman.probes.trajectory import Trajectory
 
 __all__ = ["ALL", "add_probe_parser"]
 
@@ -31,6 +25,10 @@ ALL = ("rnn-distance", "actions", "heatmap", "map-decoding", "landscape", "sharp
 
 # ------------------------------------------------------------------------------------------------ helpers
 def _runs(args: argparse.Namespace) -> list[ProbeRun]:
+    import torch
+
+    from tolman.probes.loader import load_run
+
     if args.torch_threads < 1:
         raise ValueError(f"--torch-threads must be >= 1, got {args.torch_threads}")
     # One intra-op thread: on a small shared CPU more threads spin against each other (agents/train.py measured it).
@@ -61,6 +59,9 @@ def _compare(args: argparse.Namespace, runs: Sequence[ProbeRun]) -> Path | None:
 
 def _trajectories(args: argparse.Namespace, runs: Sequence[ProbeRun]) -> Trajectory:
     """``--trajectory``, else the first run's (recorded if absent), shared by every run for a fair comparison."""
+    from tolman.probes.record import trajectory_for
+    from tolman.probes.trajectory import check_compatible
+
     traj = trajectory_for(runs[0], args.trajectory, seed=args.seed, progress=_progress(args))
     for run in runs[1:]:
         check_compatible(traj, run)
@@ -70,12 +71,17 @@ def _trajectories(args: argparse.Namespace, runs: Sequence[ProbeRun]) -> Traject
 
 
 def _batch(args: argparse.Namespace) -> BatchSettings:
+    from tolman.probes.ppo_loss import BatchSettings
+
     return BatchSettings(n_envs=args.batch_envs, n_steps=args.batch_steps, warmup=args.warmup, seed=args.seed,
                          reward=args.reward)
 
 
 # ------------------------------------------------------------------------------------------------ commands
 def _record(args: argparse.Namespace) -> int:
+    from tolman.probes.record import record
+    from tolman.probes.trajectory import parse_steps_range
+
     steps_range = parse_steps_range(args.steps_range)
     for run in _runs(args):
         traj = record(run, seed=args.seed, episodes=args.episodes, steps_range=steps_range,
@@ -88,6 +94,9 @@ def _record(args: argparse.Namespace) -> int:
 
 
 def _rnn_distance(args: argparse.Namespace) -> int:
+    from tolman.probes import rnn_distance as rnn_probe
+    from tolman.probes.record import plot_trajectory
+
     runs = _runs(args)
     traj = _trajectories(args, runs)
     results = []
@@ -104,6 +113,8 @@ def _rnn_distance(args: argparse.Namespace) -> int:
 
 
 def _actions(args: argparse.Namespace) -> int:
+    from tolman.probes import actions as actions_probe
+
     runs = _runs(args)
     results = []
     for run in runs:
@@ -117,6 +128,8 @@ def _actions(args: argparse.Namespace) -> int:
 
 
 def _heatmap(args: argparse.Namespace) -> int:
+    from tolman.probes import heatmap as heatmap_probe
+
     runs = _runs(args)
     last, arms = [], []
     for run in runs:
@@ -136,6 +149,9 @@ def _heatmap(args: argparse.Namespace) -> int:
 
 
 def _map_decoding(args: argparse.Namespace) -> int:
+    from tolman.probes import map_decoding as decoding_probe
+    from tolman.probes.trajectory import check_compatible
+
     runs = _runs(args)
     data = decoding_probe.decoding_dataset(runs[0], episodes=args.episodes, seed=args.seed, split=args.split,
                                            progress=_progress(args))
@@ -153,7 +169,7 @@ def _map_decoding(args: argparse.Namespace) -> int:
     return 0
 
 
-def _landscape_rows(result: landscape_probe.LandscapeResult) -> list[dict[str, Any]]:
+def _landscape_rows(result: Any) -> list[dict[str, Any]]:
     z = result.surfaces[result.term]
     centre = (len(result.alphas) // 2, len(result.betas) // 2)
     return [{"step": s, "loss_at_theta": round(float(z[i][centre]), 6), "min": round(float(z[i].min()), 6),
@@ -161,6 +177,9 @@ def _landscape_rows(result: landscape_probe.LandscapeResult) -> list[dict[str, A
 
 
 def _landscape(args: argparse.Namespace) -> int:
+    from tolman.probes import landscape as landscape_probe
+    from tolman.probes.loader import load_run
+
     if not args.run_dirs and not args.pair:
         raise ValueError("landscape needs RUN_DIRs or --pair RUN_A RUN_B")
     runs = _runs(args)
@@ -187,6 +206,8 @@ def _landscape(args: argparse.Namespace) -> int:
 
 
 def _sharpness(args: argparse.Namespace) -> int:
+    from tolman.probes import sharpness as sharpness_probe
+
     runs = _runs(args)
     results = []
     for run in runs:
@@ -294,7 +315,7 @@ def add_probe_parser(subparsers: Any) -> argparse.ArgumentParser:
 
     p = parsers["sharpness"] = sub.add_parser("sharpness", help="SAM sharpness on the frozen probe batch")
     _common(p)
-    p.add_argument("--rho", type=float, default=sharpness_probe.RHO, help="radius ρ (default 0.02, the paper's)")
+    p.add_argument("--rho", type=float, default=RHO, help="radius ρ (default 0.02, the paper's)")
     _batch_options(p)
     p.set_defaults(func=_sharpness)
 

@@ -232,37 +232,45 @@ class ProbeRun:
         return self.load(checkpoint).model
 
     def load_newest(self) -> Agent:
-        """The newest checkpoint that loads; each newer bad one is reported and skipped.
+        """The newest checkpoint that loads; each newer bad one is reported (once one loads) and skipped.
 
         :raises CheckpointError: none loads (the message names the newest one's problem).
         """
-        errors = []
+        errors: list[str] = []
         for step in reversed(self.steps):
             try:
-                return self.load(step)
+                agent = self.load(step)
             except CheckpointError as exc:
                 errors.append(str(exc))
-                warn(f"skipping {exc}")
+                continue
+            for message in errors:
+                warn(f"skipping {message}")
+            return agent
         raise CheckpointError(f"no usable checkpoint in {self.run_dir}: {errors[0]}")
 
     def iter_load(self, steps: Sequence[int], desc: str, progress: bool = True) -> Iterator[Agent]:
         """Load each of ``steps`` in turn under a progress bar; a bad checkpoint is reported and skipped.
 
-        :raises CheckpointError: none of them loads.
+        :raises CheckpointError: none of them loads (then the error is the only message, no warnings before it).
         """
-        loaded = 0
-        first_error = None
+        if not steps:
+            raise ValueError(f"--checkpoints: no checkpoint of {self.run_dir} chosen")
+        pending: list[str] = []  # warnings held back until one checkpoint loads
+        loaded = False
         for step in tqdm(steps, desc=f"{desc} {self.name}", unit="ckpt", disable=not progress, leave=False):
             try:
                 agent = self.load(step)
             except CheckpointError as exc:
-                warn(f"skipping {exc}")
-                first_error = first_error or str(exc)
+                pending.append(str(exc))
+                if loaded:
+                    warn(f"skipping {pending.pop()}")
                 continue
-            loaded += 1
+            for message in pending:
+                warn(f"skipping {message}")
+            pending, loaded = [], True
             yield agent
         if not loaded:
-            raise CheckpointError(f"no usable checkpoint in {self.run_dir}: {first_error}")
+            raise CheckpointError(f"no usable checkpoint among steps {list(steps)} of {self.run_dir}: {pending[0]}")
 
     def select(self, spec: str = "all") -> list[int]:
         """Steps chosen by ``--checkpoints``: ``all``, ``last``, ``first,last``, ``every:K`` (every K-th, and the

@@ -66,13 +66,16 @@ def _standardise(train: np.ndarray, *others: np.ndarray) -> list[np.ndarray]:
 
 
 def _ridge_solutions(x: np.ndarray, y: np.ndarray, alphas: Sequence[float]) -> list[tuple[np.ndarray, np.ndarray]]:
-    """Closed-form ridge ``(W, b)`` for every alpha from one SVD of the centred design (intercept unpenalised)."""
+    """Closed-form ridge ``(W, b)`` for every alpha from one eigendecomposition of the centred Gram matrix
+    ``XᵀX`` (``W = V diag(1/(λ+α)) Vᵀ Xᵀy``; the intercept is unpenalised). A D×D ``eigh`` is much cheaper than
+    an SVD of the tall N×D design and exact in float64 for standardised features."""
     x_mean, y_mean = x.mean(axis=0), y.mean(axis=0)
-    u, s, vt = np.linalg.svd(x - x_mean, full_matrices=False)
-    uty = u.T @ (y - y_mean)
+    xc = x - x_mean
+    eigvals, eigvecs = np.linalg.eigh(xc.T @ xc)
+    projected = eigvecs.T @ (xc.T @ (y - y_mean))
     out = []
     for alpha in alphas:
-        w = vt.T @ ((s / (s**2 + alpha))[:, None] * uty)
+        w = eigvecs @ (projected / np.maximum(eigvals + alpha, 1e-12)[:, None])
         out.append((w, y_mean - x_mean @ w))
     return out
 

@@ -32,13 +32,13 @@ from sb3_contrib.common.recurrent.type_aliases import RNNStates
 from torch import nn
 
 from tolman.atomic import write_bytes_atomic
+from tolman.probes.defaults import TERMS
 from tolman.probes.loader import Agent, ProbeRun
 from tolman.probes.replay import obs_len, obs_slice, segment_layout
 
 __all__ = ["TERMS", "BatchLoss", "BatchSettings", "ProbeBatch", "collect_batch", "compute_gae", "frozen_batch",
            "sharpness"]
 
-TERMS = ("loss", "policy_loss", "value_loss", "entropy")
 
 
 @dataclass

@@ -13,6 +13,7 @@ from pathlib import Path
 from typing import Any
 
 from tolman.agents.runfiles import atomic_write_csv
+from tolman.probes.defaults import RHO
 from tolman.probes.loader import ProbeRun
 from tolman.probes.plots import colours, mark_transitions, plt, save_figure
 from tolman.probes.ppo_loss import DEFAULT_BATCH, TERMS, BatchLoss, BatchSettings, frozen_batch, sharpness
@@ -20,8 +21,6 @@ from tolman.probes.ppo_loss import DEFAULT_BATCH, TERMS, BatchLoss, BatchSetting
 __all__ = ["COLUMNS", "RHO", "sharpness_rows"]
 
 COLUMNS = ("step", "sharpness", "loss", "loss_perturbed", "grad_norm", "rho", "term")
-#: The paper's radius.
-RHO = 0.02
 
 
 def sharpness_rows(run: ProbeRun, steps: Sequence[int], *, rho: float = RHO, batch: BatchSettings = DEFAULT_BATCH,
