@@ -120,14 +120,27 @@ def _run_envs(args: argparse.Namespace) -> int:
 
 
 # ------------------------------------------------------------------------------------------ horizon
+#: Episode limits ``tolman bench horizon`` reports by default: the old cross-maze limit (about 10x the shortest
+#: path), two steps up, and the paper's 20,000. Each env gets those up to its registered limit, plus that limit.
+HORIZON_LIMITS: tuple[int, ...] = (500, 2_000, 5_000, 20_000)
+
+
 @dataclass
 class Horizon:
+    """Random-policy success of one goal within one episode limit.
+
+    ``max_episode_steps`` is the limit of the row (``registered``: the env's own); ``random_mean_length`` counts
+    walks still running at the limit at the limit, as a truncated episode would.
+    """
+
     env_id: str
     goal: int
     max_episode_steps: int
+    registered: bool
     shortest_steps: int | None
     random_success: float
     random_episodes: int
+    random_mean_length: float
 
 
 def shortest_path_steps(env: gym.Env, max_states: int = 400_000) -> int | None:
@@ -164,43 +177,73 @@ def shortest_path_steps(env: gym.Env, max_states: int = 400_000) -> int | None:
     return None
 
 
-def measure_horizon(env_id: str, episodes: int, seed: int = 0) -> list[Horizon]:
-    """Per goal: the shortest path and how often a uniformly random policy succeeds within the limit."""
+def random_walk(env: gym.Env, actions: Sequence[int]) -> tuple[int, bool]:
+    """``(length, success)`` of the episode that plays ``actions`` from the current (reset) pose.
+
+    ``length`` is the step that terminated the episode, or ``len(actions)`` if none did. The walk runs the env's
+    own motion model and task without rendering: a random policy does not look at its frames, and a 20,000-step
+    walk then costs milliseconds instead of seconds (the same episode as ``env.step``, tested).
+    """
+    base = env.unwrapped
+    x, y, yaw = base._x, base._y, base._yaw
+    for t, action in enumerate(actions, 1):
+        x, y, yaw = base.motion.step(x, y, yaw, int(action))
+        _, terminated, success = base._task(x, y)
+        if terminated:
+            return t, bool(success)
+    return len(actions), False
+
+
+def horizon_limits(registered: int, limits: Sequence[int] = HORIZON_LIMITS) -> list[int]:
+    """The limits reported for an env registered with ``registered`` steps: ``limits`` up to it, and it."""
+    return sorted({int(limit) for limit in limits if limit <= registered} | {int(registered)})
+
+
+def measure_horizon(env_id: str, episodes: int, seed: int = 0,
+                    limits: Sequence[int] = HORIZON_LIMITS) -> list[Horizon]:
+    """Per goal and limit: the shortest path and how often a uniformly random policy succeeds within the limit.
+
+    One random walk per episode, as long as the largest limit, answers every limit at once: it succeeds within
+    ``L`` if it reached the goal by step ``L``.
+    """
     kwargs: dict = {"obs_width": 8, "obs_height": 8}  # success does not depend on the picture
     spec = get_spec(env_id)
     if spec is not None and spec.eval_split.per_goal and spec.eval_split.env_id in (None, env_id):
         kwargs.update(spec.eval_split.kwargs)  # e.g. CrossMaze's split="eval" cycles every goal, held-out included
     env = gym.make(env_id, **kwargs)
-    limit = env.spec.max_episode_steps
+    registered = int(env.spec.max_episode_steps)
+    reported = horizon_limits(registered, limits)
     rng = np.random.default_rng(seed)
-    wins: dict[int, list[bool]] = {}
-    shortest: dict[int, list[int]] = {}
+    walks: dict[int, list[tuple[int, bool]]] = {}
+    shortest: dict[int, list[int | None]] = {}
     try:
         env.reset(seed=seed)
         for _ in tqdm(range(episodes), desc=f"horizon {env_id}", unit="ep", leave=False):
             _, info = env.reset()
             goal = int(info["goal_index"])
-            if len(shortest.setdefault(goal, [])) < 3:
-                steps = shortest_path_steps(env)
-                if steps is not None:
-                    shortest[goal].append(steps)
-            success = False
-            while True:
-                _, _, terminated, truncated, info = env.step(int(rng.integers(3)))
-                if terminated or truncated:
-                    success = bool(info["is_success"])
-                    break
-            wins.setdefault(goal, []).append(success)
+            if len(shortest.setdefault(goal, [])) < 3:  # three tries: a search that gives up costs seconds
+                shortest[goal].append(shortest_path_steps(env))
+            walks.setdefault(goal, []).append(random_walk(env, rng.integers(3, size=reported[-1])))
     finally:
         env.close()
-    return [Horizon(env_id, g, limit, int(np.median(shortest[g])) if shortest.get(g) else None,
-                    round(float(np.mean(wins[g])), 3), len(wins[g])) for g in sorted(wins)]
+    rows = []
+    for goal in sorted(walks):
+        lengths = np.array([length for length, _ in walks[goal]])
+        wins = np.array([success for _, success in walks[goal]])
+        found = [steps for steps in shortest.get(goal, []) if steps is not None]
+        best = int(np.median(found)) if found else None
+        for limit in reported:
+            rows.append(Horizon(env_id, goal, limit, limit == registered, best,
+                                round(float(np.mean(wins & (lengths <= limit))), 3), len(lengths),
+                                round(float(np.mean(np.minimum(lengths, limit))), 1)))
+    return rows
 
 
 def _run_horizon(args: argparse.Namespace) -> int:
     ids = check_ids(args.ids) if args.ids else env_ids()
     episodes = positive_int("--episodes", args.episodes)
-    rows = [r for i in ids for r in measure_horizon(i, episodes, args.seed)]
+    limits = [positive_int("--limits", limit) for limit in args.limits]
+    rows = [r for i in ids for r in measure_horizon(i, episodes, args.seed, limits)]
     return _report(rows, args.csv)
 
 
@@ -279,10 +322,13 @@ def add_bench_parser(subparsers: argparse._SubParsersAction) -> None:
     envs.add_argument("--csv", type=Path, default=Path("results/bench_envs.csv"))
     envs.set_defaults(func=_run_envs)
 
-    horizon = sub.add_parser("horizon", help="shortest path vs random-policy success within max_episode_steps")
+    horizon = sub.add_parser("horizon", help="shortest path vs random-policy success within episode limits")
     horizon.add_argument("--ids", nargs="+", metavar="ID",
                          help="env ids, or module:Id (default: all registered)")
     horizon.add_argument("--episodes", type=int, default=150, help="random-policy episodes per env")
+    horizon.add_argument("--limits", type=int, nargs="+", default=list(HORIZON_LIMITS), metavar="STEPS",
+                         help="episode limits to report, each env's up to its registered limit, which is always "
+                              "reported (default: 500 2000 5000 20000)")
     horizon.add_argument("--seed", type=int, default=0)
     horizon.add_argument("--csv", type=Path, default=Path("results/bench_horizon.csv"))
     horizon.set_defaults(func=_run_horizon)

@@ -25,14 +25,14 @@ _ROOM_BUDGET = TransitionBudget(total_steps=1_000_000, c_points=(50_000, 100_000
 #: (10M frames with C at 1M/2M/3M for the Minecraft mazes, 1M with 50k/100k/250k for the ViZDoom rooms).
 BUILTIN_SPECS: tuple[MazeSpec, ...] = (
     MazeSpec(
-        "Tolman/CrossMaze-v0", "tolman.mazes.cross_maze:CrossMazeEnv", 500,
+        "Tolman/CrossMaze-v0", "tolman.mazes.cross_maze:CrossMazeEnv", 20_000,  # the paper's "Maximum # of Steps"
         # All three goals, reported per goal and as trained / held-out groups.
         EvalSplit(kwargs={"split": "eval"}, split="eval", per_goal=True),
         family="maze", budget=_MAZE_BUDGET,
         summary="Tolman's cross maze: three goal arms behind a curtain, goal 2 held out",
     ),
     MazeSpec(
-        "Tolman/Playroom-v0", "tolman.mazes.playroom:PlayroomEnv", 1000,
+        "Tolman/Playroom-v0", "tolman.mazes.playroom:PlayroomEnv", 20_000,
         EvalSplit(kwargs={"split": "eval"}, split="eval"),  # goal cells never trained on
         family="maze", budget=_MAZE_BUDGET,
         summary="a toddler playroom: 20-40 toys between a blue spawn zone and a red goal zone",
