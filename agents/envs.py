@@ -14,7 +14,7 @@ from typing import Any
 
 import gymnasium as gym
 from stable_baselines3.common.monitor import Monitor
-from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv
+from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
 
 from tolman.spec import EvalSplit
 
@@ -152,7 +152,8 @@ def make_vec_env(
 ) -> VecEnv:
     """``n_envs`` copies of ``env_id`` with ``kwargs``, each in an :class:`UnshapedMonitor`.
 
-    :param vec_env: ``"subproc"`` (one process per env) or ``"dummy"`` (in-process, for tests and eval).
+    :param vec_env: ``"subproc"`` (one process per env; a dead worker cannot hang ``close()``, see
+        :mod:`tolman.agents.vec_env_guard`) or ``"dummy"`` (in-process, for tests and eval).
     """
     spec = gym.spec(env_id)
     factories: list[Callable[[], gym.Env]] = [_EnvFactory(spec, dict(kwargs), monitor) for _ in range(n_envs)]
@@ -162,7 +163,9 @@ def make_vec_env(
             # The server imports torch/SB3/pybullet once; each worker forks from it instead of importing them again
             # (seconds per worker on a small CPU, and shared pages instead of ~300 MB each).
             mp.set_forkserver_preload(["tolman.agents.envs", "tolman.mazes.cross_maze"])
-        return SubprocVecEnv(factories, start_method=method)
+        from tolman.agents.vec_env_guard import GuardedSubprocVecEnv
+
+        return GuardedSubprocVecEnv(factories, start_method=method)
     if vec_env == "dummy":
         return DummyVecEnv(factories)
     raise ValueError(f"vec_env must be 'subproc' or 'dummy', got {vec_env!r}")

@@ -46,6 +46,7 @@ from tolman.agents.run_lock import run_dir_lock
 from tolman.agents.runfiles import atomic_write_json
 from tolman.agents.schedule_callback import RewardScheduleCallback
 from tolman.agents.transition_points import schedule_for_env
+from tolman.agents.vec_env_guard import EnvWorkerDied, worker_failure
 from tolman.schedules import Schedule
 
 # EVAL_COLUMNS is re-exported: eval.csv's columns are defined in tolman.agents.evaluation.
@@ -439,7 +440,13 @@ def _run_session(
     except BaseException as exc:
         # Anything that ends the run here (a bug, an env crash, a second Ctrl-C) leaves a manifest that says so;
         # earlier checkpoints stay valid, so the run can still be resumed.
-        run.write_manifest(status="failed", resumable=True, error=f"{type(exc).__name__}: {exc}"[:2000])
+        error = f"{type(exc).__name__}: {exc}"
+        dead = worker_failure(venv, exc)  # a dead worker surfaces as a bare EOFError/BrokenPipeError: name it
+        if dead is not None:
+            error = f"{dead} ({error})"
+        run.write_manifest(status="failed", resumable=True, error=error[:2000])
+        if dead is not None:
+            raise EnvWorkerDied(f"{dead}; {run.run_dir} is marked failed, continue it with --resume") from exc
         raise
     finally:
         run.evaluator.close()

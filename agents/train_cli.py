@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -61,6 +62,7 @@ def _optional_steps(name: str, text: str | None, *, allow_zero: bool = False) ->
 def run_train(args: argparse.Namespace) -> int:
     """Build a :class:`TrainConfig` from ``args`` and train; bad input raises ``ValueError`` (exit 2)."""
     from tolman.agents.train import TrainConfig, train
+    from tolman.agents.vec_env_guard import EnvWorkerDied
 
     steps = parse_steps(args.steps)
     if steps <= 0:
@@ -92,7 +94,11 @@ def run_train(args: argparse.Namespace) -> int:
         vec_env=args.vec_env,
         progress=False if args.no_progress else None,
     )
-    result = train(config)
+    try:
+        result = train(config)
+    except EnvWorkerDied as exc:  # not bad input (exit 2), and not a bug to show a traceback for
+        print(f"tolman: error: {exc}", file=sys.stderr)
+        return 1
     print(f"{result.status}: {result.run_dir} at step {result.num_timesteps}"
           + (f" ({result.steps_per_s} steps/s)" if result.steps_per_s else ""))
     if result.status == "interrupted":
@@ -102,8 +108,6 @@ def run_train(args: argparse.Namespace) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     """``python -m tolman.agents.train_cli`` = ``tolman train`` (works even where other subcommands are absent)."""
-    import sys
-
     parser = argparse.ArgumentParser(prog="tolman")
     add_train_parser(parser.add_subparsers(dest="command", required=True))
     args = parser.parse_args(["train", *(sys.argv[1:] if argv is None else argv)])

@@ -17,11 +17,12 @@ from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
+import psutil
 import pytest
 from stable_baselines3.common.callbacks import BaseCallback
 
 import tolman  # noqa: F401  (registers the Tolman/* ids)
-from tolman.agents.checkpoints import find_valid_checkpoint
+from tolman.agents.checkpoints import find_valid_checkpoint, list_checkpoints
 from tolman.agents.run_lock import LOCK_NAME, RunDirLocked, lock_holder, run_dir_lock
 from tolman.agents.train import TrainConfig, train
 from tolman.cli import main as cli_main
@@ -290,3 +291,52 @@ def test_switches_recorded_exactly_across_a_sigkill_and_resume(tmp_path: Path, r
     for ref in reference:
         (mine,) = [s for s in switches if (s["stage"], s["env"]) == (ref["stage"], ref["env"])]
         assert abs(mine["step"] - ref["step"]) <= one_episode, (mine, ref)
+
+
+# ------------------------------------------------------------------------------------------ worker failure
+
+
+def test_a_dead_env_worker_fails_the_run_cleanly_and_resume_completes(tmp_path: Path, trainer: Path,
+                                                                      recipe: str) -> None:
+    out = tmp_path / "run"
+    args = cli_args(out, recipe, 1536, vec_env="subproc")
+    proc = subprocess.Popen([sys.executable, str(trainer), *args], cwd=ROOT, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 120
+        while not list_checkpoints(out):
+            assert time.monotonic() < deadline and proc.poll() is None, proc.communicate()
+            time.sleep(0.05)
+        family = psutil.Process(proc.pid).children(recursive=True)  # resource tracker, forkserver, workers
+        workers = [p for p in family if p.ppid() != proc.pid]
+        assert len(workers) == 2, [p.cmdline() for p in family]
+        workers[1].send_signal(signal.SIGKILL)
+        code = proc.wait(timeout=30)  # today's failure: it never returns
+        err = stderr_lines(proc.communicate()[1])
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert code == 1
+    assert len([line for line in err if line.startswith("tolman:") and "warning" not in line]) == 1, "\n".join(err)
+    assert err[-1].startswith("tolman: error: env worker") and f"PID {workers[1].pid}" in err[-1], err
+    assert "killed by SIGKILL" in err[-1] and "--resume" in err[-1]
+    m = manifest(out)
+    assert m["status"] == "failed" and m["resumable"]
+    assert "env worker" in m["error"] and "killed by SIGKILL" in m["error"]
+    # Nothing left running: no worker, forkserver or resource tracker outlives the trainer.
+    deadline = time.monotonic() + 15
+    while (alive := [p for p in family if _running(p)]) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert not alive, [(p.pid, p.cmdline()) for p in alive]
+
+    newest = find_valid_checkpoint(out, warn=False).step
+    assert cli_main(["train", *args, "--resume"]) == 0
+    assert_intact(out, 1536, sessions=2)
+    assert manifest(out)["sessions"][1]["start_step"] == newest
+
+
+def _running(process: psutil.Process) -> bool:
+    try:
+        return process.is_running() and process.status() != psutil.STATUS_ZOMBIE
+    except psutil.NoSuchProcess:
+        return False
