@@ -1,9 +1,12 @@
 """Learning curves of finished (or running) RUN_DIRs: load, aggregate over seeds, plot, tabulate.
 
-Two curves per run, both on the **unshaped** task reward, so runs under different schedules compare:
+Each :data:`METRICS` entry has up to two curves per run, both on the **unshaped** task reward, so runs under
+different schedules compare:
 
-* ``train``: SB3's ``rollout/success_rate`` from ``progress.csv`` (the last 100 training episodes);
-* ``eval``: ``success_rate`` of the held-out split from ``eval.csv`` (one goal group, ``all`` by default).
+* ``train``: SB3's rollout statistic from ``progress.csv`` (the last 100 training episodes), where the training
+  log has one (``rollout/success_rate``, ``rollout/ep_len_mean``, ``rollout/ep_rew_mean``);
+* ``eval``: the metric's column of the held-out split in ``eval.csv`` (one goal group, ``all`` by default;
+  :mod:`tolman.agents.evaluation` says how each is computed).
 
 Runs are grouped by one manifest field (``recipe``, ``schedule``, ``env`` ...); each group is drawn as its
 mean over runs with the per-run curves thin behind it, so a reader sees the spread rather than a bare mean.
@@ -14,6 +17,7 @@ from __future__ import annotations
 import argparse
 import io
 import json
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -23,8 +27,8 @@ import numpy as np
 
 from tolman.agents.runfiles import atomic_write_bytes, atomic_write_csv, read_csv
 
-__all__ = ["GROUP_KEYS", "RunCurves", "add_curves_parser", "load_run", "plot_curves", "summarise_curves",
-           "write_summary_csv"]
+__all__ = ["GROUP_KEYS", "METRICS", "Metric", "RunCurves", "add_curves_parser", "load_run", "plot_curves",
+           "summarise_curves", "write_summary_csv"]
 
 #: ``--group-by`` choices -> how to read the label from a manifest.
 GROUP_KEYS = {
@@ -37,15 +41,56 @@ GROUP_KEYS = {
 
 
 @dataclass(frozen=True)
+class Metric:
+    """One quantity ``tolman curves`` can draw.
+
+    :ivar train_column: its ``progress.csv`` column (None: the training log has no such series).
+    :ivar eval_column: its ``eval.csv`` column.
+    :ivar label: the y-axis label.
+    :ivar rate: a fraction in [0, 1] (fixed y-range).
+    """
+
+    train_column: str | None
+    eval_column: str
+    label: str
+    rate: bool
+
+
+#: ``--metric`` choices.
+METRICS: dict[str, Metric] = {
+    "success_rate": Metric("rollout/success_rate", "success_rate", "success rate", True),
+    "success_tight": Metric(None, "success_tight", "success within the tight limit", True),
+    "episode_length": Metric("rollout/ep_len_mean", "episode_length", "mean episode length (steps)", False),
+    "episode_length_median": Metric(None, "episode_length_median", "median episode length (steps)", False),
+    "return": Metric("rollout/ep_rew_mean", "return", "unshaped return", False),
+}
+
+_SOURCES = ("train", "eval")
+
+
+@dataclass(frozen=True)
 class RunCurves:
-    """One run's success curves: ``steps`` and ``success`` arrays per source (``train``, ``eval``)."""
+    """One run's curves: ``curves[(metric, source)] = (steps, values)`` for each loaded metric and source
+    (``train``, ``eval``); ``train`` / ``eval`` are those of the first metric."""
 
     run_dir: Path
     label: str
     env_id: str
     seed: int
-    train: tuple[np.ndarray, np.ndarray]
-    eval: tuple[np.ndarray, np.ndarray]
+    curves: dict[tuple[str, str], tuple[np.ndarray, np.ndarray]]
+    metrics: tuple[str, ...] = ("success_rate",)
+
+    @property
+    def train(self) -> tuple[np.ndarray, np.ndarray]:
+        return self.curve(self.metrics[0], "train")
+
+    @property
+    def eval(self) -> tuple[np.ndarray, np.ndarray]:
+        return self.curve(self.metrics[0], "eval")
+
+    def curve(self, metric: str, source: str) -> tuple[np.ndarray, np.ndarray]:
+        """``(steps, values)``; empty arrays where the run has no such series."""
+        return self.curves.get((metric, source), (np.array([]), np.array([])))
 
 
 def _floats(rows: list[dict[str, str]], step_key: str, value_key: str) -> tuple[np.ndarray, np.ndarray]:
@@ -54,19 +99,35 @@ def _floats(rows: list[dict[str, str]], step_key: str, value_key: str) -> tuple[
     return np.array([p[0] for p in pairs]), np.array([p[1] for p in pairs])
 
 
-def load_run(run_dir: Path, group_by: str = "recipe", goal: str = "all") -> RunCurves:
-    """Read ``manifest.json``, ``progress.csv`` and ``eval.csv`` of ``run_dir``."""
+def _check_metrics(metrics: Sequence[str]) -> tuple[str, ...]:
+    metrics = tuple(metrics)
+    unknown = [m for m in metrics if m not in METRICS]
+    if not metrics or unknown:
+        raise ValueError(f"--metric must be among {', '.join(METRICS)}, got {', '.join(unknown) or 'none'}")
+    return tuple(dict.fromkeys(metrics))
+
+
+def load_run(run_dir: Path, group_by: str = "recipe", goal: str = "all",
+             metrics: Sequence[str] = ("success_rate",)) -> RunCurves:
+    """Read ``manifest.json``, ``progress.csv`` and ``eval.csv`` of ``run_dir`` (the ``metrics`` curves)."""
     run_dir = Path(run_dir)
     if group_by not in GROUP_KEYS:
         raise ValueError(f"group_by must be one of {sorted(GROUP_KEYS)}, got {group_by!r}")
+    metrics = _check_metrics(metrics)
     manifest_path = run_dir / "manifest.json"
     if not manifest_path.is_file():
         raise ValueError(f"run_dirs: {run_dir} has no manifest.json (not a tolman train RUN_DIR)")
     manifest = json.loads(manifest_path.read_text())
-    train = _floats(read_csv(run_dir / "progress.csv"), "time/total_timesteps", "rollout/success_rate")
-    eval_rows = [r for r in read_csv(run_dir / "eval.csv") if r.get("goal") == goal]
+    progress = read_csv(run_dir / "progress.csv")
+    evals = [r for r in read_csv(run_dir / "eval.csv") if r.get("goal") == goal]
+    curves: dict[tuple[str, str], tuple[np.ndarray, np.ndarray]] = {}
+    for name in metrics:
+        metric = METRICS[name]
+        if metric.train_column is not None:
+            curves[(name, "train")] = _floats(progress, "time/total_timesteps", metric.train_column)
+        curves[(name, "eval")] = _floats(evals, "step", metric.eval_column)  # empty for an eval.csv without it
     return RunCurves(run_dir, GROUP_KEYS[group_by](manifest), str(manifest["env"]["id"]), int(manifest["seed"]),
-                     train, _floats(eval_rows, "step", "success_rate"))
+                     curves, metrics)
 
 
 def _groups(runs: Sequence[RunCurves]) -> dict[str, list[RunCurves]]:
@@ -90,24 +151,30 @@ def _on_grid(curves: list[tuple[np.ndarray, np.ndarray]]) -> tuple[np.ndarray, n
     return grid, np.stack([np.interp(grid, s, v) for s, v in curves])
 
 
+def _panels(runs: Sequence[RunCurves]) -> list[tuple[str, str]]:
+    """``(metric, source)`` pairs some run has data for, in metric order, training first."""
+    metrics = runs[0].metrics if runs else ()
+    return [(m, src) for m in metrics for src in _SOURCES if any(len(r.curve(m, src)[0]) for r in runs)]
+
+
 def summarise_curves(runs: Sequence[RunCurves]) -> list[dict[str, object]]:
-    """Rows ``label, source, step, mean, min, max, n_runs`` of each group's curves on a common step grid."""
+    """Rows ``label, metric, source, step, mean, min, max, n_runs`` of each group's curves on a common step grid."""
     rows: list[dict[str, object]] = []
     for label, members in _groups(runs).items():
-        for source in ("train", "eval"):
-            grid, values = _on_grid([getattr(r, source) for r in members])
+        for metric, source in _panels(members):
+            grid, values = _on_grid([r.curve(metric, source) for r in members])
             for i, step in enumerate(grid):
                 column = values[:, i]
-                rows.append({"label": label, "source": source, "step": int(step),
+                rows.append({"label": label, "metric": metric, "source": source, "step": int(step),
                              "mean": round(float(column.mean()), 4), "min": round(float(column.min()), 4),
                              "max": round(float(column.max()), 4), "n_runs": len(column)})
     return rows
 
 
 def plot_curves(runs: Sequence[RunCurves], out: Path, title: str | None = None, goal: str = "all",
-                references: Sequence[tuple[str, float]] = ()) -> None:
-    """Two panels (training success, held-out success) with one colour per group, plus dashed horizontal
-    ``references`` (label, success rate) such as a random policy's; written atomically."""
+                references: Sequence[tuple[str, str, float]] = ()) -> None:
+    """One panel per metric and source (training episodes, held-out evaluation) with one colour per group,
+    plus dashed horizontal ``references`` (metric, label, value) such as a random policy's; written atomically."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -115,30 +182,38 @@ def plot_curves(runs: Sequence[RunCurves], out: Path, title: str | None = None, 
 
     if not runs:
         raise ValueError("run_dirs: no runs to plot")
-    fig, axes = plt.subplots(1, 2, figsize=(10, 3.8), sharey=True)
+    panels = _panels(runs)
+    if not panels:
+        raise ValueError("run_dirs: no data for the chosen --metric in any run")
+    ncols = min(3, len(panels))
+    nrows = math.ceil(len(panels) / ncols)
+    fig, grid = plt.subplots(nrows, ncols, figsize=(5 * ncols, 3.8 * nrows), squeeze=False)
+    axes = list(grid.flat)
+    for ax in axes[len(panels):]:
+        ax.axis("off")
     colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
     for (label, members), colour in zip(_groups(runs).items(), colours * 10, strict=False):
-        for ax, source in zip(axes, ("train", "eval"), strict=True):
+        for ax, (metric, source) in zip(axes, panels, strict=False):
             for run in members:
-                steps, values = getattr(run, source)
+                steps, values = run.curve(metric, source)
                 ax.plot(steps, values, color=colour, alpha=0.3, linewidth=0.8)
-            grid, values = _on_grid([getattr(r, source) for r in members])
-            if len(grid):
-                ax.plot(grid, values.mean(axis=0), color=colour, linewidth=2.2,
+            steps_grid, values = _on_grid([r.curve(metric, source) for r in members])
+            if len(steps_grid):
+                ax.plot(steps_grid, values.mean(axis=0), color=colour, linewidth=2.2,
                         label=f"{label} (mean of {len(members)})")
-    for label, value in references:
-        for ax in axes:
-            ax.axhline(value, color="0.35", linestyle="--", linewidth=1.2, label=label)
-    env_ids = sorted({r.env_id for r in runs})
-    axes[0].set_title("training episodes (unshaped), last 100")
-    axes[1].set_title(f"held-out evaluation, goal group '{goal}'")
-    for ax in axes:
+    for ax, (metric, source) in zip(axes, panels, strict=False):
+        for ref_metric, label, value in references:
+            if ref_metric == metric:
+                ax.axhline(value, color="0.35", linestyle="--", linewidth=1.2, label=label)
+        where = "training episodes (unshaped), last 100" if source == "train" else f"held-out eval, goal '{goal}'"
+        ax.set_title(where, fontsize=10)
+        ax.set_ylabel(METRICS[metric].label)
         ax.set_xlabel("env steps")
         ax.grid(alpha=0.3)
-        ax.set_ylim(-0.02, 1.02)
-    axes[0].set_ylabel("success rate")
-    axes[1].legend(loc="upper left", fontsize=8)
-    fig.suptitle(title or ", ".join(env_ids))
+        if METRICS[metric].rate:
+            ax.set_ylim(-0.02, 1.02)
+    axes[len(panels) - 1].legend(loc="best", fontsize=8)
+    fig.suptitle(title or ", ".join(sorted({r.env_id for r in runs})))
     fig.tight_layout()
     buffer = io.BytesIO()
     fig.savefig(buffer, format="png", dpi=110)
@@ -148,36 +223,47 @@ def plot_curves(runs: Sequence[RunCurves], out: Path, title: str | None = None, 
 
 def write_summary_csv(runs: Sequence[RunCurves], path: Path) -> list[dict[str, object]]:
     rows = summarise_curves(runs)
-    atomic_write_csv(path, rows, ["label", "source", "step", "mean", "min", "max", "n_runs"])
+    atomic_write_csv(path, rows, ["label", "metric", "source", "step", "mean", "min", "max", "n_runs"])
     return rows
 
 
-def _reference(text: str) -> tuple[str, float]:
-    label, sep, value = text.rpartition("=")
+def _reference(text: str, metrics: Sequence[str]) -> tuple[str, str, float]:
+    """``[METRIC:]LABEL=VALUE`` -> ``(metric, label, value)``; without ``METRIC:`` the line goes on the first
+    metric's panels. A rate metric's value must lie in [0, 1]."""
+    head, sep, value = text.rpartition("=")
+    metric, colon, label = head.partition(":")
+    if not colon or metric not in METRICS:
+        metric, label = metrics[0], head
     try:
         number = float(value)
     except ValueError:
         number = float("nan")
-    if not sep or not label or not 0.0 <= number <= 1.0:
-        raise ValueError(f"--reference must be LABEL=RATE with a rate in [0, 1], got {text!r}")
-    return label, number
+    in_range = 0.0 <= number <= 1.0 if METRICS[metric].rate else math.isfinite(number)
+    if not sep or not label or not in_range:
+        raise ValueError(f"--reference must be [METRIC:]LABEL=VALUE (a rate in [0, 1] for {metric}), got {text!r}")
+    return metric, label, number
 
 
 def _run(args: argparse.Namespace) -> int:
-    runs = [load_run(d, args.group_by, args.goal) for d in args.run_dirs]
-    empty = [str(r.run_dir) for r in runs if not len(r.train[0]) and not len(r.eval[0])]
+    metrics = _check_metrics(args.metric or ["success_rate"])
+    references = [_reference(text, metrics) for text in args.reference]
+    runs = [load_run(d, args.group_by, args.goal, metrics) for d in args.run_dirs]
+    empty = [str(r.run_dir) for r in runs if not any(len(c[0]) for c in r.curves.values())]
     if empty:
         raise ValueError(f"run_dirs: no progress.csv or eval.csv rows in {', '.join(empty)}")
-    plot_curves(runs, args.out, args.title, args.goal, [_reference(text) for text in args.reference])
+    plot_curves(runs, args.out, args.title, args.goal, references)
     csv_path = args.csv or args.out.with_suffix(".csv")
     rows = write_summary_csv(runs, csv_path)
-    print(f"{'group':>12} {'runs':>5} {'last step':>10} {'train success':>20} {'held-out success':>20}")
+    panels = _panels(runs)
+    names = [f"{metric} ({source})" for metric, source in panels]
+    width = max(20, *(len(n) for n in names))
+    print(f"{'group':>12} {'runs':>5} {'last step':>10} " + " ".join(f"{n:>{width}}" for n in names))
     for label, members in _groups(runs).items():
-        last = {src: next((r for r in reversed(rows) if r["label"] == label and r["source"] == src), None)
-                for src in ("train", "eval")}
-        step = max((int(r["step"]) for r in last.values() if r), default=0)
-        cells = [f"{r['mean']:.3f} [{r['min']:.2f}, {r['max']:.2f}]" if r else "-" for r in last.values()]
-        print(f"{label:>12} {len(members):>5} {step:>10} {cells[0]:>20} {cells[1]:>20}")
+        last = [next((r for r in reversed(rows) if r["label"] == label and (r["metric"], r["source"]) == panel),
+                     None) for panel in panels]
+        step = max((int(r["step"]) for r in last if r), default=0)
+        cells = [f"{r['mean']:.3f} [{r['min']:.4g}, {r['max']:.4g}]" if r else "-" for r in last]
+        print(f"{label:>12} {len(members):>5} {step:>10} " + " ".join(f"{c:>{width}}" for c in cells))
     print(f"wrote {args.out} and {csv_path}")
     return 0
 
@@ -185,8 +271,8 @@ def _run(args: argparse.Namespace) -> int:
 def add_curves_parser(subparsers: Any) -> argparse.ArgumentParser:
     """Add ``curves`` to the ``tolman`` subcommands."""
     parser = subparsers.add_parser(
-        "curves", help="plot success curves of RUN_DIRs, grouped over seeds",
-        description="Plot training and held-out success (unshaped) of RUN_DIRs, one colour per group, "
+        "curves", help="plot learning curves of RUN_DIRs, grouped over seeds",
+        description="Plot training and held-out curves (unshaped reward) of RUN_DIRs, one colour per group, "
                     "and write the per-group mean/min/max as CSV.",
     )
     parser.add_argument("run_dirs", nargs="+", type=Path, metavar="RUN_DIR")
@@ -195,8 +281,12 @@ def add_curves_parser(subparsers: Any) -> argparse.ArgumentParser:
     parser.add_argument("--goal", default="all",
                         help="eval.csv goal group: all, train, held_out or a goal index (default: all)")
     parser.add_argument("--title", default=None)
-    parser.add_argument("--reference", action="append", default=[], metavar="LABEL=RATE",
-                        help="dashed horizontal line, e.g. 'random policy=0.0625' (repeatable)")
+    parser.add_argument("--metric", action="append", choices=list(METRICS), default=None,
+                        help="what to draw, repeatable: success_rate (default), success_tight, episode_length, "
+                             "episode_length_median, return; one panel per metric and source that has data")
+    parser.add_argument("--reference", action="append", default=[], metavar="[METRIC:]LABEL=VALUE",
+                        help="dashed horizontal line on METRIC's panels (default: the first metric), e.g. "
+                             "'random policy=0.0625' or 'episode_length:random policy=9046' (repeatable)")
     parser.add_argument("--csv", type=Path, default=None, help="summary CSV (default: OUT with .csv)")
     parser.set_defaults(func=_run)
     return parser

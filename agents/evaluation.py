@@ -139,15 +139,16 @@ def evaluate(
     *,
     deterministic: bool = False,
     seed: int = 0,
-    max_episode_steps: int | None = None,
+    cut_at: int | None = None,
 ) -> list[dict[str, Any]]:
     """Run ``episodes`` episodes (rounded up to a multiple of ``venv.num_envs``) of ``model`` on ``venv``.
 
     Every env runs the same number of episodes, so short (e.g. failed-fast) episodes cannot crowd out long
     ones. The venv is reseeded each call: every evaluation of a run sees the same episodes. An episode's steps
-    are bounded by the venv's own time limit; when that is below ``max_episode_steps`` (the env's full limit),
-    an episode it cut is ``unfinished``. Returns one dict per episode: ``goal`` (``info["goal_index"]``),
-    ``success``, ``length`` (steps run), the unshaped ``return``, and ``unfinished``.
+    are bounded by the venv's own time limit. ``cut_at`` is that limit when the evaluation set it below the
+    env's full one: an episode truncated there is ``unfinished`` (the env did not end it). Returns one dict per
+    episode: ``goal`` (``info["goal_index"]``), ``success``, ``length`` (steps run), the unshaped ``return``,
+    and ``unfinished``.
 
     Cost: the loop ends when the slowest env has run its episodes, stepping every env meanwhile, so it takes
     at most ``episodes × (the venv's episode limit)`` env steps.
@@ -170,13 +171,13 @@ def evaluate(
             lengths[i] += 1
             if dones[i]:
                 if done_count[i] < per_env:
-                    cut = bool(infos[i].get("TimeLimit.truncated", False))
+                    truncated = bool(infos[i].get("TimeLimit.truncated", False))
                     results.append({
                         "goal": infos[i].get("goal_index"),
                         "success": bool(infos[i].get("is_success", False)),
                         "length": int(lengths[i]),
                         "return": float(returns[i]),
-                        "unfinished": cut and max_episode_steps is not None and lengths[i] < max_episode_steps,
+                        "unfinished": truncated and cut_at is not None and lengths[i] == cut_at,
                     })
                 done_count[i] += 1
                 returns[i] = 0.0
@@ -279,8 +280,10 @@ class HeldOutEvaluator:
         if self.has_step(step):
             return
         venv = self._eval_venv()
+        limits = self.protocol
+        cut_at = limits.episode_limit if limits.episode_limit < limits.max_episode_steps else None
         results = evaluate(model, venv, self.episodes, deterministic=self.deterministic, seed=self.seed,
-                           max_episode_steps=self.protocol.max_episode_steps)
+                           cut_at=cut_at)
         self.rows.extend(eval_rows(step, self.split, results, self._held_out_goal(), self.protocol))
         atomic_write_csv(self.csv_path, self.rows, EVAL_COLUMNS)
 
