@@ -28,6 +28,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import gymnasium as gym
 import torch
 from sb3_contrib import RecurrentPPO
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList
@@ -50,7 +51,9 @@ from tolman.agents.vec_env_guard import EnvWorkerDied, worker_failure
 from tolman.schedules import Schedule
 
 # EVAL_COLUMNS is re-exported: eval.csv's columns are defined in tolman.agents.evaluation.
-__all__ = ["EVAL_COLUMNS", "TrainConfig", "TrainResult", "build_vec_env_stack", "default_run_dir", "train"]
+__all__ = [
+    "EVAL_COLUMNS", "TrainConfig", "TrainResult", "build_vec_env_stack", "check_env_builds", "default_run_dir", "train",
+]
 
 
 @dataclass
@@ -396,9 +399,10 @@ def train(config: TrainConfig, *, callbacks: Sequence[BaseCallback] = ()) -> Tra
     :param callbacks: extra SB3 callbacks, run after the trainer's own (which include the reward schedule).
 
     :raises ValueError: bad configuration (unknown env / schedule / recipe, negative steps, env kwargs the env
-        rejects, a RUN_DIR that holds a different run, an existing run without ``resume``), before any env
-        worker is started; :class:`~tolman.agents.run_lock.RunDirLocked` (a ``ValueError``) if another process
-        is training the RUN_DIR.
+        rejects, an ``out`` that is a file, a RUN_DIR that holds a different run, an existing run without
+        ``resume``), before any env worker is started or any file written. Its subclass
+        :class:`~tolman.agents.run_lock.RunDirLocked`: another process is training the RUN_DIR.
+    :raises tolman.agents.vec_env_guard.EnvWorkerDied: an env worker died; the run is marked ``failed``.
     """
     cfg = config
     _validate(cfg)
@@ -407,6 +411,7 @@ def train(config: TrainConfig, *, callbacks: Sequence[BaseCallback] = ()) -> Tra
     schedule = schedule_for_env(cfg.schedule, env_id, cfg.steps)
     run_dir = Path(cfg.out) if cfg.out is not None else default_run_dir(cfg.env_id, cfg.schedule, cfg.seed)
     env_kwargs = learner_env_kwargs(env_id, recipe.gamma, recipe.env_kwargs, cfg.env_kwargs)
+    check_env_builds(env_id, {**env_kwargs, "reward": schedule.stages[0]})
 
     with run_dir_lock(run_dir):  # one writer per RUN_DIR, from the first read of it to the last write
         point = resume_point(run_dir, run_identity(cfg), resume=cfg.resume, n_envs=cfg.n_envs)
@@ -416,6 +421,22 @@ def train(config: TrainConfig, *, callbacks: Sequence[BaseCallback] = ()) -> Tra
         device = _device(cfg.device)
         run = _begin_session(cfg, env_id, env_kwargs, recipe, schedule, point, device)
         return _run_session(run, env_id, env_kwargs, recipe, point, device, callbacks)
+
+
+def check_env_builds(env_id: str, kwargs: dict[str, Any]) -> None:
+    """Build one env with the final ``kwargs`` in this process and close it, before any file or worker exists.
+
+    A kwarg the env rejects would otherwise surface as a ``ConnectionResetError`` from the workers, its real
+    error buried in their interleaved tracebacks, with a manifest already written.
+
+    :raises ValueError: the env's own error (e.g. gym.make's ``TypeError`` for an unknown kwarg), on one line.
+    """
+    try:
+        env = gym.make(env_id, **kwargs)
+    except Exception as exc:  # whatever the constructor raises is the answer to "do these kwargs work"
+        reason = str(exc).strip().splitlines()[0] if str(exc).strip() else ""
+        raise ValueError(f"{env_id} cannot be built with these env kwargs: {type(exc).__name__}: {reason}") from None
+    env.close()
 
 
 def _already_complete(point: ResumePoint) -> TrainResult:

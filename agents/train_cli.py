@@ -50,13 +50,19 @@ def add_train_parser(subparsers: Any) -> argparse.ArgumentParser:
     return parser
 
 
-def _optional_steps(name: str, text: str | None, *, allow_zero: bool = False) -> int | None:
-    if text is None:
-        return None
-    value = parse_steps(text)
+def _steps(name: str, text: str, *, allow_zero: bool = False) -> int:
+    """A step count flag: ``250k``, ``1M``...; every error names the flag."""
+    try:
+        value = parse_steps(text)
+    except ValueError as exc:
+        raise ValueError(f"{name}: {exc}") from None
     if value == 0 and not allow_zero:
         raise ValueError(f"{name} must be > 0 steps, got {text!r}")
     return value
+
+
+def _optional_steps(name: str, text: str | None, *, allow_zero: bool = False) -> int | None:
+    return None if text is None else _steps(name, text, allow_zero=allow_zero)
 
 
 def run_train(args: argparse.Namespace) -> int:
@@ -64,9 +70,7 @@ def run_train(args: argparse.Namespace) -> int:
     from tolman.agents.train import TrainConfig, train
     from tolman.agents.vec_env_guard import EnvWorkerDied
 
-    steps = parse_steps(args.steps)
-    if steps <= 0:
-        raise ValueError(f"--steps must be > 0, got {args.steps!r}")
+    steps = _steps("--steps", args.steps)
     env_kwargs: dict[str, Any] = {}
     if args.env_kwargs:
         try:

@@ -340,3 +340,49 @@ def _running(process: psutil.Process) -> bool:
         return process.is_running() and process.status() != psutil.STATUS_ZOMBIE
     except psutil.NoSuchProcess:
         return False
+
+
+# ------------------------------------------------------------------------------------------ bad input
+
+
+@pytest.mark.parametrize(
+    ("env", "kwargs", "needle"),
+    [
+        (FAKE, '{"bogus": 1}', "TypeError: FakeMazeEnv.__init__() got an unexpected keyword argument 'bogus'"),
+        ("Tolman/CrossMaze-v0", '{"bogus": 1}', "unexpected keyword argument 'bogus'"),
+        ("Tolman/RoomSeen-v0", '{"obs_width": 0}', "ValueError: obs_width must be a positive int, got 0"),
+    ],
+)
+def test_bad_env_kwargs_are_one_line_exit_2_and_leave_no_files(env: str, kwargs: str, needle: str, tmp_path: Path,
+                                                                 recipe: str,
+                                                                 capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "runs" / "run"
+    code = cli_main(["train", "--env", env, "--steps", "1000", "--out", str(out), "--recipe", recipe,
+                     "--n-envs", "2", "--env-kwargs", kwargs, "--no-progress"])
+    err = stderr_lines(capsys.readouterr().err)
+    assert code == 2
+    assert len(err) == 1 and err[0].startswith("tolman: error:") and needle in err[0], err
+    assert not (tmp_path / "runs").exists()  # no RUN_DIR, not even its parent
+
+
+def test_out_that_is_a_file_is_one_line_exit_2(tmp_path: Path, recipe: str,
+                                               capsys: pytest.CaptureFixture[str]) -> None:
+    a_file = tmp_path / "results.txt"
+    a_file.write_text("keep me\n")
+    for out, needle in ((a_file, "is an existing file, not a directory"), (a_file / "run", "cannot create RUN_DIR")):
+        code = cli_main(["train", *cli_args(out, recipe, 1000)])
+        err = stderr_lines(capsys.readouterr().err)
+        assert code == 2
+        assert len(err) == 1 and err[0].startswith("tolman: error:") and needle in err[0] and "--out" in err[0], err
+        assert a_file.read_text() == "keep me\n" and sorted(tmp_path.iterdir()) == [tmp_path / "fake.yaml", a_file]
+
+
+@pytest.mark.parametrize("flag", ["--steps", "--checkpoint-every", "--eval-every"])
+def test_negative_step_counts_name_their_flag(flag: str, tmp_path: Path, recipe: str,
+                                              capsys: pytest.CaptureFixture[str]) -> None:
+    steps = "-1" if flag == "--steps" else "1000"
+    args = ["--env", FAKE, "--steps", steps, "--out", str(tmp_path / "x"), "--recipe", recipe]
+    assert cli_main(["train", *args, *([flag, "-1"] if flag != "--steps" else [])]) == 2
+    err = stderr_lines(capsys.readouterr().err)
+    assert len(err) == 1 and err[0].startswith(f"tolman: error: {flag}: step count '-1' is negative"), err
+    assert not (tmp_path / "x").exists()
