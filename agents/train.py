@@ -8,10 +8,18 @@ RUN_DIR layout::
     eval.csv                  held-out evaluations: step, split, goal, success_rate, episode_length, return,
                               n_episodes
     progress.csv              SB3's training log (losses, unshaped rollout return and success, schedule stage)
+    .lock                     one writer per RUN_DIR (:mod:`tolman.agents.run_lock`)
 
 Every file is written atomically. ``resume=True`` continues from the newest valid checkpoint at the same
-schedule position (the stage comes from ``num_timesteps``); a complete run is never re-run. SIGTERM/SIGINT
-stop at the next env step, write a checkpoint and mark the run ``interrupted`` (resumable).
+schedule position (the stage comes from ``num_timesteps``); a complete run is never re-run, and files without a
+manifest are never trained over (:mod:`tolman.agents.resume`). SIGTERM/SIGINT stop at the next env step, write a
+checkpoint and mark the run ``interrupted`` (resumable); a dead env worker marks it ``failed``
+(:mod:`tolman.agents.vec_env_guard`).
+
+:func:`train` is an outline of named steps: the resume point (:func:`~tolman.agents.resume.resume_point`), the
+initial manifest (:func:`~tolman.agents.manifest.initial_manifest`, which documents the schema), the vec-env
+wrapper stack (:func:`build_vec_env_stack`, the place to add a wrapper), the callbacks, and learning under the
+signal handlers. Held-out evaluation is :class:`~tolman.agents.evaluation.HeldOutEvaluator`.
 """
 
 from __future__ import annotations
