@@ -63,9 +63,11 @@ class CrossMazeEnv(TolmanEnv):
     ``held_out_goal``; ``split="eval"`` cycles through goals 0, 1, 2 (restarting at 0 on a seeded reset).
 
     ## Episode End
-    Termination on reaching the goal area. Truncation after ``max_episode_steps = 500`` steps (registry):
-    a shortest path takes 45, 46 and 49 steps to goals 0, 1 and 2, about a tenth of the limit, while a
-    uniformly random policy succeeded in 0 of 90 episodes (measured with ``tolman bench horizon``; README).
+    Termination on reaching the goal area. Truncation after ``max_episode_steps = 20000`` steps (registry), the
+    paper's limit ("Maximum # of Steps" in its appendix, and its code), so that an agent under sparse reward
+    finds the goal by free exploration: a uniformly random policy succeeds within 20,000 steps in 84 %, 84 % and
+    70 % of episodes to goals 0, 1 and 2, and in none within 500, while a shortest path takes 45, 46 and 49
+    steps (``tolman bench horizon``; README). ``gym.make(..., max_episode_steps=N)`` gives a shorter limit.
 
     ## Arguments
     * ``held_out_goal``: 0, 1 or 2 (2), never a training goal. ``split``: ``"train"`` or ``"eval"``.

@@ -49,7 +49,10 @@ class PlayroomEnv(TolmanEnv):
     ``split="eval"`` the others, so evaluation sees goal positions never trained on.
 
     ## Episode End
-    Termination at the goal; truncation after ``max_episode_steps = 1000`` (registry).
+    Termination at the goal; truncation after ``max_episode_steps = 20000`` (registry), the paper's limit: a
+    uniformly random policy reaches the goal zone within 20,000 steps in 79 % of episodes, within 2,000 in 1 %
+    and within 500 in none (``tolman bench horizon``; README). ``gym.make(..., max_episode_steps=N)`` gives a
+    shorter limit.
 
     ## Arguments
     * ``split``: ``"train"`` or ``"eval"`` (the goal cells of each, above).
