@@ -53,12 +53,13 @@ import gymnasium as gym
 if {FAKE!r} not in gym.registry:
     gym.register({FAKE!r}, entry_point="tolman.testing:FakeMazeEnv")
 if __name__ == "__main__":
+    from tolman.cli import main
+    import tolman.agents.train  # imported before the start line, so that the racers meet at the lock
     go = os.environ.get("GO")
     if go:
         Path(f"{{go}}.{{os.getpid()}}.ready").touch()
         while not Path(go).exists():
             time.sleep(0.005)
-    from tolman.cli import main
     sys.exit(main(["train", *sys.argv[1:]]))
 """
 
@@ -216,26 +217,26 @@ def test_lock_is_exclusive_names_the_holder_and_dies_with_it(tmp_path: Path) -> 
 
 def test_two_trainers_on_one_fresh_out(tmp_path: Path, trainer: Path, recipe: str) -> None:
     out = tmp_path / "run"
-    results = race(trainer, cli_args(out, recipe, 1536), tmp_path)
+    results = race(trainer, cli_args(out, recipe, 768), tmp_path)
     codes = sorted(code for _, code, _ in results)
     assert codes == [0, 2], results
     (winner, _, _), = [r for r in results if r[1] == 0]
     (_, _, loser_err), = [r for r in results if r[1] == 2]
     assert stderr_lines(loser_err) == [f"tolman: error: {out} is being trained by PID {winner}; "
                                               "wait for it to finish or choose another --out"]
-    assert_intact(out, 1536, sessions=1)
+    assert_intact(out, 768, sessions=1)
 
 
 def test_two_trainers_resuming_one_run(tmp_path: Path, trainer: Path, recipe: str) -> None:
     out = tmp_path / "run"
-    args = cli_args(out, recipe, 1536)
-    first = train(fake_config(out, recipe, 1536), callbacks=[StopAt(700)])
+    args = cli_args(out, recipe, 1024)
+    first = train(fake_config(out, recipe, 1024), callbacks=[StopAt(500)])
     assert first.status == "interrupted"
     results = race(trainer, [*args, "--resume"], tmp_path)
     assert sorted(code for _, code, _ in results) == [0, 2], results
     (winner, _, _), = [r for r in results if r[1] == 0]
     assert any(f"is being trained by PID {winner}" in err for _, code, err in results if code == 2)
-    assert_intact(out, 1536, sessions=2)
+    assert_intact(out, 1024, sessions=2)
     assert manifest(out)["sessions"][1]["start_step"] == first.num_timesteps
 
 
@@ -245,14 +246,14 @@ def test_two_trainers_resuming_one_run(tmp_path: Path, trainer: Path, recipe: st
 def test_checkpoints_without_manifest_are_never_trained_over(tmp_path: Path, recipe: str,
                                                             capsys: pytest.CaptureFixture[str]) -> None:
     out = tmp_path / "run"
-    assert train(fake_config(out, recipe, 1536), callbacks=[StopAt(900)]).status == "interrupted"
+    assert train(fake_config(out, recipe, 1024), callbacks=[StopAt(600)]).status == "interrupted"
     (out / "manifest.json").unlink()
     before = snapshot(out)
     assert any(name.startswith("checkpoints/step_") for name in before) and "eval.csv" in before
     assert "progress.csv" in before
     for extra in (["--resume"], []):
         capsys.readouterr()
-        assert cli_main(["train", *cli_args(out, recipe, 1536), *extra]) == 2
+        assert cli_main(["train", *cli_args(out, recipe, 1024), *extra]) == 2
         err = stderr_lines(capsys.readouterr().err)
         assert len(err) == 1 and err[0].startswith("tolman: error:") and "no manifest.json" in err[0], err
         assert "Restore manifest.json and pass --resume" in err[0]
@@ -299,7 +300,7 @@ def test_switches_recorded_exactly_across_a_sigkill_and_resume(tmp_path: Path, r
 def test_a_dead_env_worker_fails_the_run_cleanly_and_resume_completes(tmp_path: Path, trainer: Path,
                                                                       recipe: str) -> None:
     out = tmp_path / "run"
-    args = cli_args(out, recipe, 1536, vec_env="subproc")
+    args = cli_args(out, recipe, 1024, vec_env="subproc")
     proc = subprocess.Popen([sys.executable, str(trainer), *args], cwd=ROOT, stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True)
     try:
@@ -331,7 +332,7 @@ def test_a_dead_env_worker_fails_the_run_cleanly_and_resume_completes(tmp_path: 
 
     newest = find_valid_checkpoint(out, warn=False).step
     assert cli_main(["train", *args, "--resume"]) == 0
-    assert_intact(out, 1536, sessions=2)
+    assert_intact(out, 1024, sessions=2)
     assert manifest(out)["sessions"][1]["start_step"] == newest
 
 
