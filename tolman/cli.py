@@ -17,6 +17,8 @@ SUBCOMMANDS: tuple[tuple[str, str], ...] = (
     ("tolman.agents.train_cli", "add_train_parser"),
     ("tolman.agents.curves", "add_curves_parser"),
     ("tolman.probes.cli", "add_probe_parser"),
+    ("tolman.agents.sweep_cli", "add_sweep_parser"),
+    ("tolman.agents.leaderboard_cli", "add_leaderboard_parser"),
 )
 
 
