@@ -423,9 +423,12 @@ def test_room_wrong_object_terminates_without_success(env_id: str, make_env) -> 
 
 @pytest.mark.parametrize("env_id", env_ids())
 def test_truncates_exactly_at_max_episode_steps(env_id: str, make_env) -> None:
-    env = make_env(env_id, **SMALL)
-    limit = env.spec.max_episode_steps
-    assert limit == get_spec(env_id).max_episode_steps
+    limit = get_spec(env_id).max_episode_steps
+    assert make_env(env_id, **SMALL).spec.max_episode_steps == limit
+    # The mazes' 20,000 steps are walked once, in tests/test_protocol.py; here a limit above 1,000 is cut to
+    # 1,000 through gym.make (the same TimeLimit wrapper, whatever its horizon).
+    limit = min(limit, 1000)
+    env = make_env(env_id, max_episode_steps=limit, **SMALL)
     env.reset(seed=0)
     for t in range(1, limit + 1):
         _, reward, terminated, truncated, info = env.step(1)  # turning in place never reaches the goal
