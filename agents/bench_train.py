@@ -8,7 +8,13 @@ For each recipe, alternating (A B A B ...) so slow drifts of a shared machine hi
   plus updates).
 
 ``end_to_end / ceiling`` near 1 means the env is not the bottleneck. The first rollout and update of each
-measurement are a warm-up and are not timed.
+measurement are a warm-up and are not timed. Each row also gives the torch threads it ran with (rollout/update),
+its minibatches and its mean time per update (``train()``, end to end).
+
+``--variants`` adds rows of the *first* recipe with one thing changed (``threads:1`` / ``threads:all``: one
+thread or all cores in every update, against the recipe's ``auto``; ``chunks:32:4`` / ``envs:4``: shuffled
+whole-sequence minibatches; ``rollout``: sb3-contrib's whole-rollout batch; joined with ``+``; see
+:mod:`tolman.agents.train_speed`). The speed-up column is always against the last row: the last recipe as written.
 """
 
 from __future__ import annotations
@@ -26,9 +32,9 @@ __all__ = ["add_bench_train_parser"]
 
 def _run(args: argparse.Namespace) -> int:
     # Imported here: torch and SB3 take seconds to import, and every ``tolman`` command builds this parser.
-    from tolman.agents.envs import check_env_id
+    from tolman.agents.envs import check_env_id, cpu_count
     from tolman.agents.recipes import load_recipe
-    from tolman.agents.train_speed import TrainSpeed, measure_train_speed, summarise
+    from tolman.agents.train_speed import TrainSpeed, apply_variant, measure_train_speed, summarise
 
     check_env_id(args.env)
     recipes = [r.strip() for r in args.recipes.split(",") if r.strip()]
@@ -43,23 +49,32 @@ def _run(args: argparse.Namespace) -> int:
         raise ValueError(f"--n-envs must be a positive int, got {args.n_envs}")
     if args.rounds <= 0:
         raise ValueError(f"--rounds must be a positive int, got {args.rounds}")
+    variants = [v.strip() for v in args.variants.split(",") if v.strip()]
+    for variant in variants:  # a bad variant, or a minibatch that does not fit the rollout, fails now too
+        changed = apply_variant(load_recipe(recipes[0], args.env), variant)
+        changed.learner_kwargs(args.n_envs or changed.n_envs or cpu_count())
+    runs = [(recipes[0], ""), *[(recipes[0], v) for v in variants], *[(name, "") for name in recipes[1:]]]
     rows: list[TrainSpeed] = []
     for round_index in range(args.rounds):
-        for name in recipes:
+        for name, variant in runs:
             for zero_cost in (False, True):
                 row = measure_train_speed(args.env, name, steps, n_envs=args.n_envs, zero_cost=zero_cost,
-                                          round_index=round_index)
-                print(f"  round {round_index} {name:>8} {row.kind:>10}: {row.steps_per_s:8.1f} steps/s "
-                      f"({row.n_envs} envs, {row.obs})", flush=True)
+                                          round_index=round_index, variant=variant)
+                print(f"  round {round_index} {row.label:>8} {row.kind:>10}: {row.steps_per_s:8.1f} steps/s, "
+                      f"{row.update_s:.3f} s/update ({row.n_envs} envs, {row.obs}, threads {row.rollout_threads}/"
+                      f"{row.update_threads}{' auto ' + row.update_threads_auto if row.update_threads_auto else ''}, "
+                      f"{row.minibatch})", flush=True)
                 rows.append(row)
     atomic_write_csv(args.csv, [asdict(r) for r in rows])
     summary = summarise(rows)
     ratio_key = next(k for k in summary[0] if k.startswith("vs_"))
     print(f"\n{args.env}, {steps} timed steps per measurement, {args.rounds} round(s)")
-    print(f"{'recipe':>10} {'end-to-end':>11} {'ceiling':>9} {'of ceiling':>11} {ratio_key:>10}")
+    width = max(10, *(len(row["recipe"]) for row in summary))
+    print(f"{'recipe':>{width}} {'end-to-end':>11} {'ceiling':>9} {'of ceiling':>11} {ratio_key:>10} "
+          f"{'s/update':>9} {'threads':>10}  minibatch")
     for row in summary:
-        print(f"{row['recipe']:>10} {row['end_to_end']:>11.1f} {row['ceiling']:>9.1f} {row['of_ceiling']:>11.2f} "
-              f"{row[ratio_key]:>10.2f}")
+        print(f"{row['recipe']:>{width}} {row['end_to_end']:>11.1f} {row['ceiling']:>9.1f} {row['of_ceiling']:>11.2f} "
+              f"{row[ratio_key]:>10.2f} {row['update_s']:>9.3f} {row['threads']:>10}  {row['minibatch']}")
     print(f"wrote {args.csv}")
     return 0
 
@@ -74,6 +89,9 @@ def add_bench_train_parser(bench_subparsers: Any) -> argparse.ArgumentParser:
     parser.add_argument("--recipes", default="default,paper", help="comma-separated recipes (default: default,paper)")
     parser.add_argument("--n-envs", type=int, default=None, help="envs for every recipe (default: each recipe's own)")
     parser.add_argument("--rounds", type=int, default=1, help="alternation rounds (default 1)")
+    parser.add_argument("--variants", default="",
+                        help="comma-separated variants of the first recipe, each its own row: threads:N|all|auto, "
+                             "chunks:LENGTH:COUNT, envs:COUNT, rollout, joined with + (default: none)")
     parser.add_argument("--csv", type=Path, default=Path("results/bench_train.csv"))
     parser.set_defaults(func=_run)
     return parser

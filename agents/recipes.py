@@ -16,8 +16,8 @@ code; ``--recipe PATH.yaml`` takes any file of the same shape. A section holds
   reward normalisation keeps PPO's value targets O(1) when the task pays +10), ``minibatch`` (optional:
   shuffled whole-sequence minibatches, e.g. ``{sequences: chunks, length: 32, count: 4}`` with ``count`` the
   minibatches per epoch; it replaces ``batch_size`` and makes the learner ``SequencePPO``, see
-  :mod:`tolman.agents.sequence_buffer`), ``threads`` (torch threads, ``{rollout: 1, update: all}`` by default;
-  see :mod:`tolman.agents.threads`).
+  :mod:`tolman.agents.sequence_buffer`), ``threads`` (torch threads per phase, ``{rollout: 1, update: auto}``
+  by default: updates on 1 thread or all cores, whichever is faster; see :mod:`tolman.agents.threads`).
 
 A section is looked up by the env's id, then by its spec's ``family`` (``maze``, ``room``; see
 :class:`tolman.spec.MazeSpec`), then the ``"*"`` fallback that every built-in recipe file has, so a maze
@@ -47,8 +47,9 @@ _TOLMAN_KEYS = ("algo", "policy", "policy_kwargs", "env_kwargs", "eval", "rnd", 
 ROLLOUT_BATCH = "rollout"
 _NORMALIZE_KEYS = {"norm_obs": False, "norm_reward": True, "clip_reward": 10.0}
 _EVAL_KEYS = {"episodes": 12, "deterministic": False}
-#: Torch threads while env workers step (rollout) and while they idle (update). Measured: see tolman.agents.threads.
-_THREADS_KEYS = {"rollout": 1, "update": "all"}
+#: Torch threads while env workers step (rollout) and while they idle (update). "auto" because all cores win only
+#: when no other process holds one (measured: see tolman.agents.threads).
+_THREADS_KEYS = {"rollout": 1, "update": "auto"}
 _RND_KEYS = {
     "coef": 0.5,
     "gamma": 0.99,
@@ -77,7 +78,8 @@ class Recipe:
     :ivar normalize: VecNormalize settings (``norm_obs``, ``norm_reward``, ``clip_reward``), or None for none.
     :ivar minibatch: shuffled whole-sequence minibatches (a validated ``MinibatchSpec`` mapping), or None for
         sb3-contrib's own minibatches (``batch_size``).
-    :ivar threads: torch threads ``{"rollout": n, "update": n | "all"}`` as written; see :meth:`torch_threads`.
+    :ivar threads: torch threads ``{"rollout": n | "all", "update": n | "all" | "auto"}`` as written; see
+        :meth:`torch_threads`.
     :ivar source: the YAML file the section came from.
     :ivar section: the section's key in that file (the env id, its family, or ``"*"``).
     """
@@ -139,11 +141,12 @@ class Recipe:
 
         return RecurrentPPO
 
-    def torch_threads(self) -> dict[str, int]:
-        """``{"rollout_threads": R, "update_threads": U}`` on this machine (``"all"`` is the CPU count), the
-        arguments of :class:`~tolman.agents.threads.ThreadSwitch` and the manifest's record of them."""
+    def torch_threads(self) -> dict[str, int | str]:
+        """The arguments of :class:`~tolman.agents.threads.ThreadSwitch` on this machine: ``{"rollout_threads": R,
+        "update_threads": U}``, ``"all"`` resolved to the CPU count (``U`` may be ``"auto"``). The counts a run
+        actually used are ``ThreadSwitch.used``, for its manifest."""
         return {"rollout_threads": _resolve_threads(self.threads["rollout"], "threads.rollout"),
-                "update_threads": _resolve_threads(self.threads["update"], "threads.update")}
+                "update_threads": _resolve_threads(self.threads["update"], "threads.update", allow_auto=True)}
 
     def resolved_policy_kwargs(self) -> dict[str, Any]:
         """``policy_kwargs`` with every ``*_class`` string replaced by the class it names."""
@@ -216,10 +219,10 @@ def _learner_defaults(algo: str) -> dict[str, Any]:
             if p.default is not inspect.Parameter.empty}
 
 
-def _resolve_threads(value: Any, name: str) -> int:
+def _resolve_threads(value: Any, name: str, allow_auto: bool = False) -> int | str:
     from tolman.agents.threads import resolve_threads  # imports torch: only once a recipe is loaded
 
-    return resolve_threads(value, name)
+    return resolve_threads(value, name, allow_auto=allow_auto)
 
 
 def _merge_defaults(label: str, given: Any, defaults: dict[str, Any], where: str) -> dict[str, Any]:
@@ -291,7 +294,7 @@ def load_recipe(name_or_path: str, env_id: str) -> Recipe:
                              "set only one of them")
     threads = _merge_defaults("threads", section.get("threads"), _THREADS_KEYS, where)
     for phase, value in threads.items():
-        _resolve_threads(value, f"{where}: threads.{phase}")
+        _resolve_threads(value, f"{where}: threads.{phase}", allow_auto=phase == "update")
     for key in ("seed", "device", "verbose", "tensorboard_log", "_init_setup_model"):
         if key in hyperparams:
             raise ValueError(f"{where}: {key!r} is set by the trainer, not the recipe")

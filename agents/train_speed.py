@@ -1,11 +1,22 @@
 """Training steps/s of a recipe, end to end on the real env and on a zero-cost env (the learner's ceiling).
 
 Used by ``tolman bench train`` (:mod:`tolman.agents.bench_train`, which only parses arguments so that
-``tolman --help`` never imports torch).
+``tolman --help`` never imports torch). A measurement runs the recipe exactly as the trainer does: its learner
+class (:meth:`~tolman.agents.recipes.Recipe.algo_class`) and its torch threads per phase
+(:class:`~tolman.agents.threads.ThreadSwitch`). A *variant* changes one of those for a side-by-side row:
+
+* ``threads:N`` (or ``threads:all``, ``threads:auto``): ``N`` torch threads in updates;
+* ``chunks:L:K`` / ``envs:K``: shuffled whole-sequence minibatches (:mod:`tolman.agents.sequence_buffer`),
+  ``K`` per epoch, instead of the recipe's ``batch_size``;
+* ``rollout``: sb3-contrib's whole-rollout batch (``batch_size: rollout``) instead of the recipe's ``minibatch``;
+
+joined with ``+`` (``rollout+threads:1`` is the learner before issue 12).
 """
 
 from __future__ import annotations
 
+import copy
+import dataclasses
 import time
 from dataclasses import dataclass
 from typing import Any
@@ -13,14 +24,15 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 import torch
-from sb3_contrib import RecurrentPPO
-from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
 
 from tolman.agents.envs import cpu_count, learner_env_kwargs, make_vec_env
-from tolman.agents.recipes import load_recipe
+from tolman.agents.recipes import ROLLOUT_BATCH, Recipe, load_recipe
+from tolman.agents.sequence_buffer import MinibatchSpec
+from tolman.agents.threads import ThreadSwitch
 
-__all__ = ["TrainSpeed", "ZeroCostEnv", "measure_train_speed", "summarise"]
+__all__ = ["TrainSpeed", "ZeroCostEnv", "apply_variant", "measure_train_speed", "summarise"]
 
 
 class ZeroCostEnv(gym.Env):
@@ -58,10 +70,22 @@ class TrainSpeed:
     steps: int
     seconds: float
     steps_per_s: float
+    variant: str = ""  # "" for the recipe as written; see apply_variant
+    rollout_threads: int = 1
+    update_threads: int = 1  # the count most updates ran with
+    update_threads_auto: str = ""  # with threads.update "auto": updates per count, e.g. "1:3 2:9"
+    minibatch: str = ""  # "chunks:L:K", "envs:K", or "batch N" for sb3-contrib's own minibatches
+    update_s: float = 0.0  # mean seconds per train() call (all epochs of one rollout)
+
+    @property
+    def label(self) -> str:
+        """The row's name in tables: the recipe, plus ``+variant`` when there is one."""
+        return f"{self.recipe}+{self.variant}" if self.variant else self.recipe
 
 
 class _Timer(BaseCallback):
-    """Time from the second rollout's start (after one warm-up rollout and update) to the end of training."""
+    """Time from the second rollout's start (after one warm-up rollout and update) to the end of training, and
+    each timed update (from a rollout's end to the next rollout's start or the end of training)."""
 
     def __init__(self) -> None:
         super().__init__()
@@ -70,17 +94,29 @@ class _Timer(BaseCallback):
         self.step0 = 0
         self.seconds = 0.0
         self.steps = 0
+        self.updates: list[float] = []
+        self._update_t0: float | None = None
+
+    def _end_update(self) -> None:
+        if self._update_t0 is not None and self.rollouts >= 2:
+            self.updates.append(time.perf_counter() - self._update_t0)
+        self._update_t0 = None
 
     def _on_rollout_start(self) -> None:
+        self._end_update()
         self.rollouts += 1
         if self.rollouts == 2:
             self.t0 = time.perf_counter()
             self.step0 = self.model.num_timesteps
 
+    def _on_rollout_end(self) -> None:
+        self._update_t0 = time.perf_counter()
+
     def _on_step(self) -> bool:
         return True
 
     def _on_training_end(self) -> None:
+        self._end_update()
         self.seconds = time.perf_counter() - self.t0
         self.steps = self.model.num_timesteps - self.step0
 
@@ -100,42 +136,95 @@ def _obs_label(space: gym.Space) -> str:
     return "x".join(map(str, space.shape))
 
 
+def apply_variant(recipe: Recipe, variant: str) -> Recipe:
+    """``recipe`` with a variant's changes (module docstring); ``""`` is the recipe unchanged.
+
+    :raises ValueError: an unknown part, naming it.
+    """
+    for part in filter(None, variant.split("+")):
+        name, _, arg = part.partition(":")
+        hyperparams = copy.deepcopy(recipe.hyperparams)
+        if name == "threads" and arg:
+            update = arg if arg in ("all", "auto") else _int_arg(arg, part)
+            recipe = dataclasses.replace(recipe, threads={**recipe.threads, "update": update})
+            recipe.torch_threads()  # validates
+        elif name in ("chunks", "envs"):
+            args = [_int_arg(a, part) for a in arg.split(":")] if arg else []
+            if len(args) != (2 if name == "chunks" else 1):
+                raise ValueError(f"variant {part!r}: write chunks:LENGTH:COUNT or envs:COUNT")
+            given = {"sequences": name, "count": args[-1], **({"length": args[0]} if name == "chunks" else {})}
+            spec = MinibatchSpec.parse(given, f"variant {part!r}: minibatch")
+            hyperparams.pop("batch_size", None)
+            recipe = dataclasses.replace(recipe, minibatch=spec.to_dict(), hyperparams=hyperparams)
+        elif name == ROLLOUT_BATCH and not arg:
+            hyperparams["batch_size"] = ROLLOUT_BATCH
+            recipe = dataclasses.replace(recipe, minibatch=None, hyperparams=hyperparams)
+        else:
+            raise ValueError(f"unknown variant {part!r}; known: threads:N, threads:all, threads:auto, "
+                             f"chunks:LENGTH:COUNT, envs:COUNT, {ROLLOUT_BATCH}")
+    return recipe
+
+
+def _int_arg(text: str, part: str) -> int:
+    try:
+        return int(text)
+    except ValueError:
+        raise ValueError(f"variant {part!r}: {text!r} is not an int") from None
+
+
+def _minibatch_label(recipe: Recipe, n_envs: int) -> str:
+    if recipe.minibatch is not None:
+        return MinibatchSpec.parse(recipe.minibatch).label()
+    return f"batch {recipe.learner_kwargs(n_envs).get('batch_size', 'default')}"
+
+
 def measure_train_speed(
     env_id: str, recipe_name: str, steps: int, *, n_envs: int | None = None, zero_cost: bool = False,
-    seed: int = 0, round_index: int = 0,
+    seed: int = 0, round_index: int = 0, variant: str = "",
 ) -> TrainSpeed:
-    """Train ``recipe_name`` on ``env_id`` for about ``steps`` timed steps (whole rollouts) and time it."""
-    recipe = load_recipe(recipe_name, env_id)
+    """Train ``recipe_name`` (with ``variant``'s changes) on ``env_id`` for about ``steps`` timed steps (whole
+    rollouts) and time it, end to end and per update."""
+    recipe = apply_variant(load_recipe(recipe_name, env_id), variant)
     n = int(n_envs or recipe.n_envs or cpu_count())
     kwargs = learner_env_kwargs(env_id, recipe.gamma, recipe.env_kwargs)
-    torch.set_num_threads(1)  # as the trainer does; see TrainConfig.torch_threads
+    learner_kwargs = recipe.learner_kwargs(n)  # fails on a minibatch that does not fit before the envs start
+    threads = ThreadSwitch(**recipe.torch_threads())  # as the trainer runs it
+    torch.set_num_threads(threads.rollout_threads)
     if zero_cost:
         venv, obs = _zero_cost_venv(env_id, kwargs, n)
     else:
         venv = make_vec_env(env_id, kwargs, n, vec_env="subproc")
         obs = _obs_label(venv.observation_space)
     try:
-        model = RecurrentPPO(recipe.policy, venv, seed=seed, device="cpu", verbose=0,
-                             policy_kwargs=recipe.resolved_policy_kwargs(), **recipe.learner_kwargs(n))
+        model = recipe.algo_class()(recipe.policy, venv, seed=seed, device="cpu", verbose=0,
+                                    policy_kwargs=recipe.resolved_policy_kwargs(), **learner_kwargs)
         rollout = model.n_steps * n
         timed = max(1, -(-steps // rollout)) * rollout
         timer = _Timer()
-        model.learn(total_timesteps=timed + rollout, callback=timer)
+        model.learn(total_timesteps=timed + rollout, callback=CallbackList([threads, timer]))
     finally:
         venv.close()
     return TrainSpeed(env_id, recipe_name, "ceiling" if zero_cost else "end_to_end", round_index, n, obs,
-                      timer.steps, round(timer.seconds, 3), round(timer.steps / timer.seconds, 2))
+                      timer.steps, round(timer.seconds, 3), round(timer.steps / timer.seconds, 2), variant,
+                      threads.used["rollout_threads"], threads.used["update_threads"],
+                      " ".join(f"{k}:{v['updates']}" for k, v in threads.used.get("update_threads_auto", {}).items()),
+                      _minibatch_label(recipe, n),
+                      round(float(np.mean(timer.updates)), 4) if timer.updates else 0.0)
 
 
 def summarise(rows: list[TrainSpeed]) -> list[dict[str, Any]]:
-    """Per recipe: mean end-to-end and ceiling steps/s and their ratio; plus each recipe's speed-up vs the last."""
+    """Per recipe (and variant): mean end-to-end and ceiling steps/s, their ratio, the threads and minibatches
+    used and the mean end-to-end update time; plus each row's speed-up vs the last row."""
     out = []
-    for recipe in dict.fromkeys(r.recipe for r in rows):
-        e2e = [r.steps_per_s for r in rows if r.recipe == recipe and r.kind == "end_to_end"]
-        ceil = [r.steps_per_s for r in rows if r.recipe == recipe and r.kind == "ceiling"]
-        mean_e2e, mean_ceil = float(np.mean(e2e)), float(np.mean(ceil))
-        out.append({"recipe": recipe, "end_to_end": round(mean_e2e, 1), "ceiling": round(mean_ceil, 1),
-                    "of_ceiling": round(mean_e2e / mean_ceil, 3)})
+    for label in dict.fromkeys(r.label for r in rows):
+        e2e = [r for r in rows if r.label == label and r.kind == "end_to_end"]
+        ceil = [r.steps_per_s for r in rows if r.label == label and r.kind == "ceiling"]
+        mean_e2e, mean_ceil = float(np.mean([r.steps_per_s for r in e2e])), float(np.mean(ceil))
+        out.append({"recipe": label, "end_to_end": round(mean_e2e, 1), "ceiling": round(mean_ceil, 1),
+                    "of_ceiling": round(mean_e2e / mean_ceil, 3),
+                    "threads": f"{e2e[0].rollout_threads}/{e2e[0].update_threads}"
+                               + (" (auto)" if e2e[0].update_threads_auto else ""), "minibatch": e2e[0].minibatch,
+                    "update_s": round(float(np.mean([r.update_s for r in e2e])), 3)})
     base = out[-1]["end_to_end"] if out else None
     for row in out:
         row["vs_" + out[-1]["recipe"]] = round(row["end_to_end"] / base, 2) if base else None
