@@ -29,6 +29,8 @@ from typing import Any
 import numpy as np
 from sb3_contrib.common.recurrent.buffers import RecurrentDictRolloutBuffer, RecurrentRolloutBuffer
 
+from tolman.validation import positive_int
+
 __all__ = [
     "SEQUENCE_KINDS",
     "MinibatchSpec",
@@ -41,12 +43,6 @@ __all__ = [
 SEQUENCE_KINDS: tuple[str, ...] = ("chunks", "envs")
 _LSTM_STATE_ARRAYS = ("hidden_states_pi", "cell_states_pi", "hidden_states_vf", "cell_states_vf")
 _STEP_ARRAYS = ("actions", "values", "log_probs", "advantages", "returns", *_LSTM_STATE_ARRAYS, "episode_starts")
-
-
-def _positive_int(value: Any, name: str) -> int:
-    if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 1:
-        raise ValueError(f"{name} must be a positive int, got {value!r}")
-    return int(value)
 
 
 @dataclass(frozen=True)
@@ -81,12 +77,12 @@ class MinibatchSpec:
             raise ValueError(f"{where}.sequences must be one of {list(SEQUENCE_KINDS)}, got {sequences!r}")
         if "count" not in value:
             raise ValueError(f"{where}.count (minibatches per epoch) is missing")
-        count = _positive_int(value["count"], f"{where}.count")
+        count = positive_int(f"{where}.count", value["count"])
         length = value.get("length")
         if sequences == "chunks":
             if length is None:
                 raise ValueError(f"{where}.length (steps per chunk) is missing; sequences: chunks needs it")
-            length = _positive_int(length, f"{where}.length")
+            length = positive_int(f"{where}.length", length)
         elif length is not None:
             raise ValueError(f"{where}.length is only for sequences: chunks (an env sequence is the whole rollout)")
         return cls(str(sequences), count, length)

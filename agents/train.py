@@ -57,6 +57,7 @@ from tolman.agents.schedule_callback import RewardScheduleCallback
 from tolman.agents.transition_points import schedule_for_env
 from tolman.agents.vec_env_guard import EnvWorkerDied, worker_failure
 from tolman.schedules import Schedule
+from tolman.validation import positive_int
 
 # EVAL_COLUMNS is re-exported: eval.csv's columns are defined in tolman.agents.evaluation.
 __all__ = [
@@ -124,23 +125,15 @@ def default_run_dir(env_id: str, schedule: str, seed: int) -> Path:
     return Path("runs") / f"{env_id.replace('/', '-')}__{schedule}__{seed}"
 
 
-def _positive(name: str, value: Any, *, allow_zero: bool = False) -> None:
-    if value is None:
-        return
-    if isinstance(value, bool) or not isinstance(value, int) or value < (0 if allow_zero else 1):
-        raise ValueError(f"{name} must be {'a non-negative' if allow_zero else 'a positive'} int, got {value!r}")
-
-
 def _validate(cfg: TrainConfig) -> None:
     if isinstance(cfg.steps, bool) or not isinstance(cfg.steps, int) or cfg.steps <= 0:
         raise ValueError(f"steps must be a positive number of env steps, got {cfg.steps!r}")
     if isinstance(cfg.seed, bool) or not isinstance(cfg.seed, int) or cfg.seed < 0:
         raise ValueError(f"seed must be a non-negative int, got {cfg.seed!r}")
-    _positive("n_envs", cfg.n_envs)
-    _positive("checkpoint_every", cfg.checkpoint_every)
-    _positive("eval_every", cfg.eval_every, allow_zero=True)
-    _positive("eval_episodes", cfg.eval_episodes)
-    _positive("torch_threads", cfg.torch_threads)
+    for name, allow_zero in (("n_envs", False), ("checkpoint_every", False), ("eval_every", True),
+                             ("eval_episodes", False), ("torch_threads", False)):
+        if getattr(cfg, name) is not None:  # None: the default
+            positive_int(name, getattr(cfg, name), allow_zero=allow_zero)
     for name in ("ent_before", "ent_after"):
         value = getattr(cfg, name)
         if value is not None and not (isinstance(value, int | float) and value >= 0 and math.isfinite(value)):
