@@ -250,7 +250,7 @@ def _run(args: argparse.Namespace) -> int:
     runs = [load_run(d, args.group_by, args.goal, metrics) for d in args.run_dirs]
     empty = [str(r.run_dir) for r in runs if not any(len(c[0]) for c in r.curves.values())]
     if empty:
-        raise ValueError(f"run_dirs: no progress.csv or eval.csv rows in {', '.join(empty)}")
+        raise ValueError(f"run_dirs: no {', '.join(metrics)} rows in progress.csv or eval.csv of {', '.join(empty)}")
     plot_curves(runs, args.out, args.title, args.goal, references)
     csv_path = args.csv or args.out.with_suffix(".csv")
     rows = write_summary_csv(runs, csv_path)

@@ -91,3 +91,69 @@ def test_cli_rejects_a_bad_reference(tmp_path: Path, reference: str, capsys: pyt
     assert cli_main(["curves", str(run), "--out", str(tmp_path / "x.png"), "--reference", reference]) == 2
     assert "--reference" in capsys.readouterr().err
     assert not (tmp_path / "x.png").exists()
+
+
+def protocol_run(root: Path, schedule: str, seed: int) -> Path:
+    """A run with the 20,000-step protocol's columns: training episode length, eval success within 500 steps."""
+    run = root / f"{schedule}__{seed}"
+    run.mkdir(parents=True)
+    manifest = {"run_name": run.name, "config": {"recipe": "default", "schedule": schedule}, "seed": seed,
+                "env": {"id": "Tolman/CrossMaze-v0", "kwargs": {}}}
+    (run / "manifest.json").write_text(json.dumps(manifest))
+    with (run / "progress.csv").open("w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["time/total_timesteps", "rollout/success_rate", "rollout/ep_len_mean"])
+        for step, length in ((10_000, ""), (20_000, 3000 - 100 * seed), (40_000, 1000 - 100 * seed)):
+            w.writerow([step, 1.0 if length else "", length])
+    with (run / "eval.csv").open("w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["step", "split", "goal", "success_rate", "episode_length", "return", "n_episodes",
+                    "success_tight", "episode_length_median"])
+        for step, tight in ((0, 0.0), (40_000, 0.5 + 0.25 * seed)):
+            w.writerow([step, "eval", "all", 1.0, 900, 0.9, 12, tight, 400])
+    return run
+
+
+def test_metrics_load_the_training_and_eval_series_they_have(tmp_path: Path) -> None:
+    run = load_run(protocol_run(tmp_path, "dense", 0), metrics=["episode_length", "success_tight"])
+    np.testing.assert_array_equal(run.curve("episode_length", "train")[0], [20_000, 40_000])
+    np.testing.assert_array_equal(run.curve("episode_length", "train")[1], [3000, 1000])
+    np.testing.assert_array_equal(run.curve("episode_length", "eval")[1], [900, 900])
+    np.testing.assert_array_equal(run.curve("success_tight", "eval")[1], [0.0, 0.5])
+    assert ("success_tight", "train") not in run.curves, "the training log has no success within 500 steps"
+    np.testing.assert_array_equal(run.train[1], [3000, 1000])  # the first metric's, as before
+    with pytest.raises(ValueError, match="--metric"):
+        load_run(protocol_run(tmp_path / "x", "dense", 0), metrics=["steps_per_s"])
+
+
+def test_cli_draws_one_panel_per_metric_and_source(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    runs = [protocol_run(tmp_path / "runs", schedule, seed) for schedule in ("dense", "sparse") for seed in (0, 1)]
+    out = tmp_path / "curves.png"
+    assert cli_main(["curves", *map(str, runs), "--out", str(out), "--group-by", "schedule",
+                     "--metric", "episode_length", "--metric", "success_tight",
+                     "--reference", "episode_length:random policy=9046", "--reference", "success_tight:random=0"]) == 0
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    with out.with_suffix(".csv").open() as f:
+        rows = list(csv.DictReader(f))
+    assert {(r["metric"], r["source"]) for r in rows} == {
+        ("episode_length", "train"), ("episode_length", "eval"), ("success_tight", "eval")}
+    last = [r for r in rows if r["label"] == "dense" and r["metric"] == "success_tight"][-1]
+    assert (int(last["step"]), float(last["mean"]), float(last["min"]), float(last["max"])) == (
+        40_000, pytest.approx(0.625), 0.5, 0.75)
+    length = [r for r in rows if r["label"] == "sparse" and (r["metric"], r["source"]) == ("episode_length", "train")]
+    assert [float(r["mean"]) for r in length] == [2950.0, 950.0]
+    printed = capsys.readouterr().out
+    assert "episode_length (train)" in printed and "success_tight (eval)" in printed
+
+
+def test_cli_rejects_a_rate_reference_out_of_range_and_runs_without_the_metric(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    run = protocol_run(tmp_path, "dense", 0)
+    assert cli_main(["curves", str(run), "--out", str(tmp_path / "a.png"), "--metric", "success_tight",
+                     "--reference", "random=9046"]) == 2
+    assert "--reference" in capsys.readouterr().err
+    old = fake_run(tmp_path, "default", 0, [(100, 0.1)], [(0, 0.0)])  # an eval.csv from before success_tight
+    assert cli_main(["curves", str(old), "--out", str(tmp_path / "b.png"), "--metric", "success_tight"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("tolman: error:") and "\n" not in err
+    assert not (tmp_path / "a.png").exists() and not (tmp_path / "b.png").exists()
