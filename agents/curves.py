@@ -172,9 +172,10 @@ def summarise_curves(runs: Sequence[RunCurves]) -> list[dict[str, object]]:
 
 
 def plot_curves(runs: Sequence[RunCurves], out: Path, title: str | None = None, goal: str = "all",
-                references: Sequence[tuple[str, str, float]] = ()) -> None:
+                references: Sequence[tuple[str, str | None, str, float]] = ()) -> None:
     """One panel per metric and source (training episodes, held-out evaluation) with one colour per group,
-    plus dashed horizontal ``references`` (metric, label, value) such as a random policy's; written atomically."""
+    plus dashed horizontal ``references`` (metric, source or None for both, label, value) such as a random
+    policy's; written atomically."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -202,8 +203,8 @@ def plot_curves(runs: Sequence[RunCurves], out: Path, title: str | None = None, 
                 ax.plot(steps_grid, values.mean(axis=0), color=colour, linewidth=2.2,
                         label=f"{label} (mean of {len(members)})")
     for ax, (metric, source) in zip(axes, panels, strict=False):
-        for ref_metric, label, value in references:
-            if ref_metric == metric:
+        for ref_metric, ref_source, label, value in references:
+            if ref_metric == metric and ref_source in (None, source):
                 ax.axhline(value, color="0.35", linestyle="--", linewidth=1.2, label=label)
         where = "training episodes (unshaped), last 100" if source == "train" else f"held-out eval, goal '{goal}'"
         ax.set_title(where, fontsize=10)
@@ -227,21 +228,26 @@ def write_summary_csv(runs: Sequence[RunCurves], path: Path) -> list[dict[str, o
     return rows
 
 
-def _reference(text: str, metrics: Sequence[str]) -> tuple[str, str, float]:
-    """``[METRIC:]LABEL=VALUE`` -> ``(metric, label, value)``; without ``METRIC:`` the line goes on the first
-    metric's panels. A rate metric's value must lie in [0, 1]."""
+def _reference(text: str, metrics: Sequence[str]) -> tuple[str, str | None, str, float]:
+    """``[METRIC[/SOURCE]:]LABEL=VALUE`` -> ``(metric, source, label, value)``: without ``METRIC:`` the line goes
+    on the first metric's panels, without ``/SOURCE`` on both its training and eval panels. A rate metric's value
+    must lie in [0, 1]."""
     head, sep, value = text.rpartition("=")
-    metric, colon, label = head.partition(":")
+    where, colon, label = head.partition(":")
+    metric, slash, source = where.partition("/")
+    if colon and metric in METRICS and slash and source not in _SOURCES:
+        raise ValueError(f"--reference: SOURCE must be train or eval, got {source!r} in {text!r}")
     if not colon or metric not in METRICS:
-        metric, label = metrics[0], head
+        metric, source, label = metrics[0], "", head
     try:
         number = float(value)
     except ValueError:
         number = float("nan")
     in_range = 0.0 <= number <= 1.0 if METRICS[metric].rate else math.isfinite(number)
     if not sep or not label or not in_range:
-        raise ValueError(f"--reference must be [METRIC:]LABEL=VALUE (a rate in [0, 1] for {metric}), got {text!r}")
-    return metric, label, number
+        raise ValueError(f"--reference must be [METRIC[/SOURCE]:]LABEL=VALUE (a rate in [0, 1] for {metric}), "
+                         f"got {text!r}")
+    return metric, source or None, label, number
 
 
 def _run(args: argparse.Namespace) -> int:
@@ -284,9 +290,10 @@ def add_curves_parser(subparsers: Any) -> argparse.ArgumentParser:
     parser.add_argument("--metric", action="append", choices=list(METRICS), default=None,
                         help="what to draw, repeatable: success_rate (default), success_tight, episode_length, "
                              "episode_length_median, return; one panel per metric and source that has data")
-    parser.add_argument("--reference", action="append", default=[], metavar="[METRIC:]LABEL=VALUE",
-                        help="dashed horizontal line on METRIC's panels (default: the first metric), e.g. "
-                             "'random policy=0.0625' or 'episode_length:random policy=9046' (repeatable)")
+    parser.add_argument("--reference", action="append", default=[], metavar="[METRIC[/SOURCE]:]LABEL=VALUE",
+                        help="dashed horizontal line on METRIC's panels (default: the first metric's; SOURCE "
+                             "train or eval: only that panel), e.g. 'random policy=0.0625' or "
+                             "'episode_length/train:random policy=9563' (repeatable)")
     parser.add_argument("--csv", type=Path, default=None, help="summary CSV (default: OUT with .csv)")
     parser.set_defaults(func=_run)
     return parser

@@ -131,7 +131,8 @@ def test_cli_draws_one_panel_per_metric_and_source(tmp_path: Path, capsys: pytes
     out = tmp_path / "curves.png"
     assert cli_main(["curves", *map(str, runs), "--out", str(out), "--group-by", "schedule",
                      "--metric", "episode_length", "--metric", "success_tight",
-                     "--reference", "episode_length:random policy=9046", "--reference", "success_tight:random=0"]) == 0
+                     "--reference", "episode_length/train:random policy=9046",
+                     "--reference", "success_tight:random=0"]) == 0
     assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     with out.with_suffix(".csv").open() as f:
         rows = list(csv.DictReader(f))
@@ -151,6 +152,9 @@ def test_cli_rejects_a_rate_reference_out_of_range_and_runs_without_the_metric(
     run = protocol_run(tmp_path, "dense", 0)
     assert cli_main(["curves", str(run), "--out", str(tmp_path / "a.png"), "--metric", "success_tight",
                      "--reference", "random=9046"]) == 2
+    assert "--reference" in capsys.readouterr().err
+    assert cli_main(["curves", str(run), "--out", str(tmp_path / "a.png"), "--metric", "episode_length",
+                     "--reference", "episode_length/test:random=9046"]) == 2  # no such source
     assert "--reference" in capsys.readouterr().err
     old = fake_run(tmp_path, "default", 0, [(100, 0.1)], [(0, 0.0)])  # an eval.csv from before success_tight
     assert cli_main(["curves", str(old), "--out", str(tmp_path / "b.png"), "--metric", "success_tight"]) == 2
