@@ -168,7 +168,8 @@ def heatmaps(run: ProbeRun, steps: Sequence[int], *, episodes: int = 10, seed: i
         for agent in run.iter_load(steps, "heatmap", progress):
             played = play_episodes(agent, env, episodes, seed, keep_obs=False)
             result = _checkpoint_result(env, agent.step, played, bins_per_cell)
-            goal_points = {g: played[[e.goal_index[0] for e in played].index(g)].goal_pos[0] for g in result.goals}
+            goal_points = {g: np.unique(np.array([e.goal_pos[0] for e in played if e.goal_index[0] == g]), axis=0)
+                           for g in result.goals}
             results.append(result)
             draw_checkpoint(out / f"step_{agent.step}.png", env, base_map, result, goal_points,
                             f"{run.label}, step {agent.step}: {episodes} episodes ({split} split)")
@@ -201,7 +202,8 @@ def arm_rows(results: Sequence[HeatmapResult]) -> list[dict[str, Any]]:
 
 def draw_checkpoint(path: Path, env: Any, base_map: np.ndarray, result: HeatmapResult,
                     goal_points: dict[int, np.ndarray], title: str) -> Path:
-    """One panel per goal: occupancy (log colour scale) over the map, the most frequent successful path, the goal."""
+    """One panel per goal: occupancy (log colour scale) over the map, the most frequent successful path, and the
+    goal point of every episode (a star each: in the rooms the target moves between episodes)."""
     from matplotlib.colors import LogNorm
 
     tdm = env.unwrapped.top_down_map
@@ -214,7 +216,7 @@ def draw_checkpoint(path: Path, env: Any, base_map: np.ndarray, result: HeatmapR
     for ax, g, occ in zip(axes[0], result.goals, result.occupancy, strict=True):
         ax.imshow(base_map, extent=(0, width, height, 0))
         heat = np.ma.masked_equal(occ, 0.0)
-        ax.imshow(heat, extent=(0, width, height, 0), cmap="inferno", norm=norm, alpha=0.75, interpolation="nearest")
+        ax.imshow(heat, extent=(0, width, height, 0), cmap="plasma", norm=norm, alpha=0.75, interpolation="nearest")
         info = result.paths.get(g)
         label = f"goal {g} ({result.episodes_per_goal[g]} ep.)"
         if info is not None:
@@ -224,8 +226,9 @@ def draw_checkpoint(path: Path, env: Any, base_map: np.ndarray, result: HeatmapR
             ax.plot(cols, rows, color="cyan", linewidth=1.6, label=f"most frequent path ({count} of {wins} wins)")
         else:
             label += ", no success"
-        gx, gy = tdm.to_pixel(goal_points[g][0], goal_points[g][1], PIXELS_PER_CELL)
-        ax.plot([gx], [gy], marker="*", color="lime", markersize=11, markeredgecolor="black")
+        gx, gy = tdm.to_pixel(goal_points[g][:, 0], goal_points[g][:, 1], PIXELS_PER_CELL)
+        ax.plot(gx, gy, linestyle="none", marker="*", color="lime", markersize=11 if len(gx) == 1 else 7,
+                markeredgecolor="black")
         if result.arms.get(g):
             total = sum(result.arms[g].values())
             first = result.arms[g][g] / total
@@ -287,7 +290,7 @@ def plot_comparison(path: Path, results: Sequence[tuple[ProbeRun, HeatmapResult,
         positive = pooled[pooled > 0]
         ax.imshow(base_map, extent=(0, width, height, 0))
         if len(positive):
-            ax.imshow(np.ma.masked_equal(pooled, 0.0), extent=(0, width, height, 0), cmap="inferno",
+            ax.imshow(np.ma.masked_equal(pooled, 0.0), extent=(0, width, height, 0), cmap="plasma",
                       norm=LogNorm(vmin=max(positive.min(), 1e-4), vmax=positive.max()), alpha=0.75,
                       interpolation="nearest")
         ax.set_title(f"{run.label}\nstep {result.step}", fontsize=8)

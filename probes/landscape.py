@@ -50,6 +50,8 @@ __all__ = ["LandscapeResult", "landscape", "landscape_pair", "shared_checkpoint"
 
 #: At most this many checkpoints are drawn per figure (evenly spaced, first and last included).
 MAX_PANELS = 6
+#: Filled contours and 3-D surfaces make heavy PNGs: a lower resolution keeps each under 200 KB.
+DPI = 72
 
 
 @dataclass
@@ -206,13 +208,44 @@ def _title(result: LandscapeResult) -> str:
             f"batch ({m['batch']['reward']} reward), θ+αx+βy, filter-normalised directions")
 
 
+def _layout(n: int) -> tuple[int, int]:
+    """(rows, columns) for ``n`` panels, at most three a row."""
+    cols = min(n, 3)
+    return (n + cols - 1) // cols, cols
+
+
+def _levels(*surfaces: np.ndarray) -> np.ndarray:
+    """Contour levels over all ``surfaces``: log-spaced when the range spans over two decades (far grid points
+    dwarf the basin around θ), else linear."""
+    low = min(float(z.min()) for z in surfaces)
+    high = max(float(z.max()) for z in surfaces)
+    if high <= low:
+        return np.linspace(low, low + 1e-9, 3)
+    if low > 0 and high / low > 100:
+        return np.geomspace(low, high, 16)
+    return np.linspace(low, high, 16)
+
+
+def _contour(fig: Any, ax: Any, alphas: np.ndarray, betas: np.ndarray, z: np.ndarray, levels: np.ndarray) -> None:
+    from matplotlib.colors import BoundaryNorm
+
+    norm = BoundaryNorm(levels, plt.get_cmap("viridis").N)
+    cs = ax.contourf(alphas, betas, z.T, levels=levels, cmap="viridis", norm=norm)
+    ax.contour(alphas, betas, z.T, levels=levels, colors="k", linewidths=0.3)
+    ax.plot([0], [0], marker="+", color="red", markersize=8)
+    ax.tick_params(labelsize=6)
+    bar = fig.colorbar(cs, ax=ax, shrink=0.85, format="%.3g")
+    bar.ax.tick_params(labelsize=6)
+
+
 def plot_surfaces(path: Path, result: LandscapeResult) -> Path:
     idx = _panels(result.steps)
+    rows, cols = _layout(len(idx))
     a, b = np.meshgrid(result.alphas, result.betas, indexing="ij")
-    fig = plt.figure(figsize=(3.1 * len(idx), 3.3))
+    fig = plt.figure(figsize=(3.3 * cols, 3.2 * rows + 0.4))
     z = result.surfaces[result.term]
     for k, i in enumerate(idx):
-        ax = fig.add_subplot(1, len(idx), k + 1, projection="3d")
+        ax = fig.add_subplot(rows, cols, k + 1, projection="3d")
         ax.plot_surface(a, b, z[i], cmap="viridis", linewidth=0, antialiased=True)
         ax.set_title(f"step {result.steps[i]}", fontsize=8)
         ax.set_xlabel("α", fontsize=7)
@@ -220,25 +253,26 @@ def plot_surfaces(path: Path, result: LandscapeResult) -> Path:
         ax.tick_params(labelsize=6)
     fig.suptitle(_title(result), fontsize=8)
     fig.tight_layout()
-    return save_figure(fig, path)
+    return save_figure(fig, path, DPI)
 
 
 def plot_contours(path: Path, result: LandscapeResult) -> Path:
+    """Contours of each drawn checkpoint on one shared (log-spaced where needed) scale; + marks θ."""
     idx = _panels(result.steps)
+    rows, cols = _layout(len(idx))
     z = result.surfaces[result.term]
-    fig, axes = plt.subplots(1, len(idx), figsize=(2.9 * len(idx), 2.9), squeeze=False)
-    for ax, i in zip(axes[0], idx, strict=True):
-        cs = ax.contourf(result.alphas, result.betas, z[i].T, levels=14, cmap="viridis")
-        ax.contour(result.alphas, result.betas, z[i].T, levels=14, colors="k", linewidths=0.3)
-        ax.plot([0], [0], marker="+", color="red", markersize=8)
+    levels = _levels(*[z[i] for i in idx])
+    fig, axes = plt.subplots(rows, cols, figsize=(3.3 * cols, 2.9 * rows + 0.4), squeeze=False)
+    for ax, i in zip(axes.flat, idx, strict=False):
+        _contour(fig, ax, result.alphas, result.betas, z[i], levels)
         ax.set_title(f"step {result.steps[i]}", fontsize=8)
         ax.set_xlabel("α", fontsize=7)
-        ax.tick_params(labelsize=6)
-        fig.colorbar(cs, ax=ax, shrink=0.8).ax.tick_params(labelsize=6)
-    axes[0][0].set_ylabel("β", fontsize=7)
+        ax.set_ylabel("β", fontsize=7)
+    for ax in list(axes.flat)[len(idx):]:
+        ax.set_visible(False)
     fig.suptitle(_title(result), fontsize=8)
     fig.tight_layout()
-    return save_figure(fig, path)
+    return save_figure(fig, path, DPI)
 
 
 def plot_pair(surface_path: Path, contour_path: Path, a: LandscapeResult, b: LandscapeResult, shared: int
@@ -255,23 +289,19 @@ def plot_pair(surface_path: Path, contour_path: Path, a: LandscapeResult, b: Lan
     ax.set_title(f"blue: {a.run.label} @ {a.steps[-1]}\nred: {b.run.label} @ {b.steps[-1]}\n"
                  f"directions and batch of the shared checkpoint, step {shared}", fontsize=8)
     fig.tight_layout()
-    save_figure(fig, surface_path)
+    save_figure(fig, surface_path, DPI)
     zs = a.surfaces[a.term][a.steps.index(shared)] if shared in a.steps else None
     panels = [(f"shared @ {shared}", zs), (f"{a.run.label} @ {a.steps[-1]}", za),
               (f"{b.run.label} @ {b.steps[-1]}", zb)]
     panels = [(t, z) for t, z in panels if z is not None]
-    low = min(float(z.min()) for _, z in panels)
-    high = max(float(z.max()) for _, z in panels)
-    levels = np.linspace(low, high if high > low else low + 1e-9, 15)
-    fig, axes = plt.subplots(1, len(panels), figsize=(3.1 * len(panels), 3.0), squeeze=False)
+    levels = _levels(*[z for _, z in panels])
+    fig, axes = plt.subplots(1, len(panels), figsize=(3.3 * len(panels), 3.0), squeeze=False)
     for axis, (title, z) in zip(axes[0], panels, strict=True):
-        cs = axis.contourf(a.alphas, a.betas, z.T, levels=levels, cmap="viridis")
-        axis.plot([0], [0], marker="+", color="red", markersize=8)
+        _contour(fig, axis, a.alphas, a.betas, z, levels)
         axis.set_title(title, fontsize=7)
-        axis.tick_params(labelsize=6)
-    fig.colorbar(cs, ax=list(axes[0]), shrink=0.8)
     fig.suptitle(f"PPO {a.term}, one colour scale", fontsize=8)
-    return surface_path, save_figure(fig, contour_path)
+    fig.tight_layout()
+    return surface_path, save_figure(fig, contour_path, DPI)
 
 
 def plot_runs(path: Path, results: Sequence[LandscapeResult]) -> Path:
@@ -287,4 +317,4 @@ def plot_runs(path: Path, results: Sequence[LandscapeResult]) -> Path:
         ax.tick_params(labelsize=6)
     fig.suptitle(f"PPO {results[0].term} around each run's last checkpoint (frozen batch of its own)", fontsize=8)
     fig.tight_layout()
-    return save_figure(fig, path)
+    return save_figure(fig, path, DPI)
