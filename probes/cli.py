@@ -138,7 +138,12 @@ def _heatmap(args: argparse.Namespace) -> int:
                                                          bins_per_cell=args.bins_per_cell, progress=_progress(args))
         print(f"{run.name}: wrote {len(results)} PNG(s) and occupancy.npz into {run.probe_dir / 'heatmap'}")
         if rows:
-            _print(f"{run.name}: wrote {run.probe_dir / 'arm_choice.csv'}", rows, heatmap_probe.ARM_COLUMNS)
+            own = [{"step": r["step"], "goal": r["goal"], "own_arm_first": r["share"], "no_arm": none["share"],
+                    "n_episodes": r["n_episodes"]}
+                   for r in rows if str(r["arm"]) == str(r["goal"])
+                   for none in rows if none["arm"] == "none" and (none["step"], none["goal"]) == (r["step"], r["goal"])]
+            _print(f"{run.name}: wrote {run.probe_dir / 'arm_choice.csv'} (shares per arm; here the goal's own arm)",
+                   own, ("step", "goal", "own_arm_first", "no_arm", "n_episodes"))
             arms.append((run, rows))
         last.append((run, results[-1], base_map))
     if out := _compare(args, runs):
