@@ -104,11 +104,18 @@ class MinibatchSpec:
         return per_env * int(n_envs)
 
     def check_fits(self, n_steps: int, n_envs: int, where: str = "minibatch") -> None:
-        """:raises ValueError: ``count`` exceeds the rollout's sequences, so some minibatch would be empty."""
+        """:raises ValueError: ``count`` exceeds the rollout's sequences, so some minibatch would be empty, or a
+            minibatch could hold a single step (advantage normalisation divides by the std of its steps)."""
         n = self.n_sequences(n_steps, n_envs)
         if self.count > n:
             raise ValueError(f"{where}.count={self.count} minibatches per epoch, but a rollout of {n_envs} envs x "
                              f"{n_steps} steps has only {n} {self.sequences} sequences")
+        length = int(self.length) if self.sequences == "chunks" else int(n_steps)
+        per_env = [min(length, int(n_steps) - t0) for t0 in range(0, int(n_steps), length)]
+        fewest = n // self.count  # sequences in the smallest minibatch
+        if sum(sorted(per_env * int(n_envs))[:fewest]) < 2:
+            raise ValueError(f"{where}: count={self.count} can leave a minibatch of 1 step ({n_envs} envs x "
+                             f"{n_steps} steps in {self.sequences} of {length}); advantage normalisation needs 2")
 
 
 class SequenceSampler:

@@ -377,6 +377,11 @@ def test_recipe_minibatch_key(tmp_path: Path) -> None:
     too_many = load_recipe(str(_recipe(tmp_path, "minibatch: {sequences: chunks, length: 5, count: 5}")), "Fake/x")
     with pytest.raises(ValueError, match=r"minibatch\.count"):
         too_many.learner_kwargs(1)
+    # 16 steps in chunks of 5 end with a 1-step chunk; 6 minibatches of 8 chunks put it alone in one.
+    lone = load_recipe(str(_recipe(tmp_path, "minibatch: {sequences: chunks, length: 5, count: 6}")), "Fake/x")
+    with pytest.raises(ValueError, match="minibatch of 1 step"):
+        lone.learner_kwargs(2)
+    lone.learner_kwargs(4)  # 16 chunks in 6 minibatches: at least 2 chunks each
 
 
 @pytest.mark.parametrize("name", ["default", "paper"])
