@@ -3,9 +3,11 @@
 Both executors start trials this way (a fresh process per trial: no PyBullet client, torch state or leaked
 memory outlives its trial). The process
 
-1. asks the kernel to send it SIGTERM when its parent dies (``PR_SET_PDEATHSIG``), so a sweep killed with
-   SIGKILL leaves no orphan training on: the trainer's SIGTERM handler checkpoints and marks the run
-   ``interrupted``, and the restarted sweep resumes it;
+1. sends itself one SIGTERM when its parent dies (a watcher thread sees its parent PID change), so a sweep
+   killed with SIGKILL leaves no orphan training on: the trainer's SIGTERM handler checkpoints and marks the run
+   ``interrupted``, and the restarted sweep resumes it. (Not ``PR_SET_PDEATHSIG``: the kernel sends that signal
+   again each time a subreaper the orphan was handed to exits, and the trainer takes a second signal as "stop
+   now, no checkpoint");
 2. claims the trial (:func:`~tolman.agents.sweep_claims.claim_trial`) and its cores
    (:func:`~tolman.agents.sweep_claims.claim_cpus`), pinning itself to them;
 3. trains with ``resume=True`` (a complete run is not re-run, a running, interrupted or failed one continues from
@@ -16,13 +18,12 @@ memory outlives its trial). The process
 
 from __future__ import annotations
 
-import ctypes
-import ctypes.util
 import json
 import os
 import signal
 import socket
 import sys
+import threading
 import time
 import traceback
 from pathlib import Path
@@ -36,24 +37,32 @@ __all__ = ["EXIT_BUSY", "PARENT_ENV", "main", "result_path", "run_trial"]
 
 #: Exit code of a trial another process holds (EX_TEMPFAIL): not a failure, try again later.
 EXIT_BUSY = 75
-#: Environment variable with the PID of the process that started the trial (the PDEATHSIG race check).
+#: Environment variable with the PID of the process that started the trial.
 PARENT_ENV = "TOLMAN_SWEEP_PARENT"
-_PR_SET_PDEATHSIG = 1
+#: Seconds between looks at the parent PID.
+_WATCH_S = 0.5
 
 
 def result_path(out: Path, name: str) -> Path:
     return sweep_dir(out) / "results" / f"{name}.json"
 
 
-def _die_with_parent() -> None:
-    """SIGTERM when the parent dies (Linux); exit at once if it already died before the request took effect."""
-    if not sys.platform.startswith("linux"):
-        return
-    libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6", use_errno=True)
-    libc.prctl(_PR_SET_PDEATHSIG, signal.SIGTERM, 0, 0, 0)
+def _stop_when_parent_dies() -> None:
+    """One SIGTERM to this process once its parent is gone (its PID as a child changes); exit at once if the
+    parent that started it is gone already."""
     expected = os.environ.get(PARENT_ENV)
-    if expected and expected.isdigit() and os.getppid() != int(expected):
+    parent = int(expected) if expected and expected.isdigit() else os.getppid()
+    if os.getppid() != parent:
         raise SystemExit("tolman: sweep trial's parent exited before the trial started")
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(_WATCH_S)
+        print("tolman sweep: the sweep that started this trial is gone; stopping the trial", file=sys.stderr,
+              flush=True)
+        os.kill(os.getpid(), signal.SIGTERM)
+
+    threading.Thread(target=watch, name="tolman-parent-watch", daemon=True).start()
 
 
 def run_trial(trial: Trial, out: Path, cpus: int) -> dict[str, Any]:
@@ -102,7 +111,7 @@ def main(argv: list[str] | None = None) -> int:
     if len(args) != 3:
         print("usage: python -m tolman.agents.sweep_worker TRIAL_JSON OUT CPUS", file=sys.stderr)
         return 2
-    _die_with_parent()
+    _stop_when_parent_dies()
     trial = Trial.from_dict(json.loads(args[0]))
     print(f"tolman sweep: trial {trial.name} (pid {os.getpid()}) at {time.strftime('%Y-%m-%d %H:%M:%S')}",
           flush=True)
