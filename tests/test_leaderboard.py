@@ -1,0 +1,279 @@
+"""``tolman leaderboard``: statistics with known answers (against rliable itself), runs.csv from synthetic RUN_DIRs,
+aggregates recomputed from runs.csv alone, incomplete runs counted, pooling refused, Markdown, plots, CLI errors."""
+
+from __future__ import annotations
+
+import csv
+import json
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from tolman.agents.leaderboard import build_board, code_version, collect, variant_kwargs
+from tolman.agents.leaderboard_stats import (
+    iqm,
+    iqm_estimates,
+    performance_profiles,
+    poi_estimates,
+    probability_of_improvement,
+)
+from tolman.cli import main as cli_main
+
+ROOT = Path(__file__).resolve().parents[1]
+EVAL_HEADER = ["step", "split", "goal", "success_rate", "episode_length", "return", "n_episodes", "success_tight",
+               "episode_length_median", "n_finished", "n_unfinished", "max_episode_steps", "episode_limit",
+               "tight_limit"]
+
+
+def head_sha() -> str:
+    return subprocess.run(["git", "-C", str(ROOT), "rev-parse", "HEAD"], capture_output=True, text=True,
+                          check=True).stdout.strip()
+
+
+def fake_run(root: Path, schedule: str, seed: int, success: list[float], *, env: str = "Tolman/CrossMaze-v0",
+             kwargs: dict[str, Any] | None = None, steps: int = 100, status: str = "complete",
+             lengths: list[float] | None = None, sharpness: list[tuple[int, float]] | None = None,
+             sha: str | None = None, dirty: bool = False, old_columns: bool = False) -> Path:
+    """A RUN_DIR as tolman train writes it, with held-out ``success`` at evenly spaced steps 0..steps."""
+    kwargs = {"held_out_goal": 2} if kwargs is None else kwargs
+    run = root / f"{env.replace('/', '-')}__{schedule}__s{seed}"
+    run.mkdir(parents=True)
+    switch = [steps // 10] if "-c1" in schedule else []
+    manifest = {
+        "run_name": run.name, "status": status, "seed": seed, "steps": steps,
+        "num_timesteps": steps if status == "complete" else steps // 2,
+        "config": {"env_id": env, "schedule": schedule, "seed": seed, "steps": steps, "recipe": "default"},
+        "env": {"id": env, "kwargs": {**kwargs, "obs_width": 57, "obs_height": 32, "shaping_gamma": 0.99},
+                "max_episode_steps": 20000},
+        "recipe": {"env_kwargs": {"obs_width": 57, "obs_height": 32}, "hyperparams": {"gamma": 0.99}},
+        "schedule": {"spec": schedule, "switch_steps": switch},
+        "stage_switches": [{"stage": 1, "mode": "dense", "step": t + d, "env": e} for t in switch
+                           for e, d in enumerate((0, 7))],
+        "git": {"sha": sha, "dirty": dirty}, "versions": {"tolman": "0.1.0"},
+    }
+    (run / "manifest.json").write_text(json.dumps(manifest))
+    header = EVAL_HEADER[:7] if old_columns else EVAL_HEADER
+    lengths = lengths or [500.0] * len(success)
+    with (run / "eval.csv").open("w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(header)
+        for i, (value, length) in enumerate(zip(success, lengths, strict=True)):
+            step = round(i * steps / max(1, len(success) - 1))
+            for goal, v in (("0", 1.0), ("train", 1.0), ("held_out", value), ("all", (2 + value) / 3)):
+                row = [step, "eval", goal, v, length, 0.5, 12, v / 2, length, 12, 0, 20000, 5000, 500]
+                w.writerow(row[:len(header)])
+    if sharpness:
+        (run / "probes").mkdir()
+        with (run / "probes" / "sharpness.csv").open("w", newline="") as f:
+            w = csv.writer(f)
+            w.writerow(["step", "sharpness", "loss"])
+            w.writerows([(s, v, 0.1) for s, v in sharpness])
+    return run
+
+
+def read_csv(path: Path) -> list[dict[str, str]]:
+    with path.open() as f:
+        return list(csv.DictReader(f))
+
+
+# --------------------------------------------------------------------------------------------- statistics
+
+
+def test_iqm_of_known_samples() -> None:
+    assert iqm([0, 1, 2, 3, 4, 5, 6, 7]) == pytest.approx(3.5)  # drops 0, 1 and 6, 7
+    assert iqm([10, 1, 2, 3]) == pytest.approx(2.5)  # sorted 1 2 3 10: the middle two
+    assert iqm([4.0]) == 4.0 and iqm([1, 3]) == 2.0  # too few runs to trim: the mean
+
+
+def test_bootstrap_cis_bracket_the_iqm_and_are_reproducible() -> None:
+    rng = np.random.default_rng(0)
+    samples = [rng.random(n) for n in (3, 5, 5, 8, 1)] + [[0.4] * 5]
+    state = np.random.get_state()
+    first = iqm_estimates(samples, reps=500, seed=3)
+    assert np.random.get_state()[1].tolist() == state[1].tolist()  # the caller's global RNG is left alone
+    assert first == iqm_estimates(samples, reps=500, seed=3)
+    for sample, est in zip(samples, first, strict=True):
+        assert est.value == pytest.approx(iqm(sample))
+        assert est.low <= est.value + 1e-12 and est.value <= est.high + 1e-12
+        assert min(sample) - 1e-12 <= est.low and est.high <= max(sample) + 1e-12
+    assert (first[4].low, first[4].high) == (first[4].value, first[4].value)  # one run: no spread
+    assert (first[5].low, first[5].high) == (pytest.approx(0.4), pytest.approx(0.4))
+    wide, narrow = iqm_estimates([[0, 1] * 3, [0.5, 0.6] * 3], reps=500)
+    assert wide.high - wide.low > narrow.high - narrow.low
+
+
+def test_stacked_statistics_equal_rliables_own() -> None:
+    from rliable import library, metrics
+
+    from tolman.agents.leaderboard_stats import _column_iqm, _column_poi
+
+    rng = np.random.default_rng(1)
+    for n in (1, 2, 3, 4, 5, 8, 11):
+        x = rng.random((n, 6))
+        np.testing.assert_allclose(_column_iqm(x), [metrics.aggregate_iqm(x[:, [k]]) for k in range(6)])
+    x, y = rng.integers(0, 4, (5, 7)).astype(float), rng.integers(0, 4, (3, 7)).astype(float)  # with ties
+    np.testing.assert_allclose(_column_poi(x, y),
+                               [metrics.probability_of_improvement(x[:, [k]], y[:, [k]]) for k in range(7)])
+    taus = np.linspace(0, 1, 11)
+    scores = {"a": [0.1, 0.5, 0.9], "b": [0.0, 0.2, 0.3]}
+    ours, cis = performance_profiles(scores, taus, reps=200)
+    theirs, _ = library.create_performance_profile({k: np.asarray(v).reshape(-1, 1) for k, v in scores.items()},
+                                                   taus, reps=200)
+    for k in scores:
+        np.testing.assert_allclose(ours[k], theirs[k])
+        assert np.all(cis[k][0] <= ours[k] + 1e-12) and np.all(ours[k] <= cis[k][1] + 1e-12)
+
+
+def test_probability_of_improvement_known_answers() -> None:
+    assert probability_of_improvement([5, 6, 7], [1, 2, 3]) == 1.0
+    assert probability_of_improvement([1, 2, 3], [5, 6, 7]) == 0.0
+    assert probability_of_improvement([1, 2], [1, 2]) == 0.5
+    assert probability_of_improvement([2, 1], [1, 1]) == pytest.approx(0.75)  # ties count half
+    dominating, even = poi_estimates([([5, 6, 7, 8], [1, 2, 3]), ([1, 2, 3], [1, 2, 3])], reps=300)
+    assert (dominating.value, dominating.low, dominating.high) == (1.0, 1.0, 1.0)
+    assert even.value == 0.5 and even.low < 0.5 < even.high
+
+
+# --------------------------------------------------------------------------------------------- runs.csv
+
+
+def test_runs_csv_rows_read_the_final_held_out_evaluation(tmp_path: Path) -> None:
+    fake_run(tmp_path, "s2d-c1", 0, [0.0, 0.5, 1.0], lengths=[500, 300, 100], sharpness=[(50, 9.0), (100, 2.5)],
+             sha=head_sha())
+    fake_run(tmp_path, "sparse", 0, [0.25], env="Tolman/RoomSeen-v0", kwargs={}, old_columns=True)
+    fake_run(tmp_path, "dense", 0, [0.0, 0.0], status="running")
+    runs, curves = collect([tmp_path])
+    by_schedule = {r["schedule"]: r for r in runs}
+    s2d = by_schedule["s2d-c1"]
+    assert s2d["split"] == "eval/held_out" and s2d["status"] == "complete"
+    assert (s2d["success_rate"], s2d["success_tight"], s2d["episode_length"]) == (1.0, 0.5, 100.0)
+    assert s2d["success_auc"] == pytest.approx(0.5)  # trapezoid of 0, .5, 1 over 0..100, divided by 100
+    assert s2d["sharpness"] == 2.5  # the last probed checkpoint
+    assert s2d["switch_steps"] == "10" and s2d["switched_at"] == "10-17"
+    assert json.loads(s2d["kwargs"]) == {"held_out_goal": 2}  # the recipe's frame and the learner's gamma left out
+    assert s2d["code_version"].startswith("tree:") and s2d["max_episode_steps"] == 20000
+    room = by_schedule["sparse"]  # an eval.csv from before the 20,000-step protocol: missing columns stay empty
+    assert room["split"] == "eval/held_out" and room["success_rate"] == 0.25 and room["success_tight"] is None
+    assert room["success_auc"] is None and room["sharpness"] is None  # one evaluation, never probed
+    assert by_schedule["dense"]["status"] == "running"
+    assert sorted(c["step"] for c in curves if c["schedule"] == "s2d-c1") == [0, 50, 100]
+
+
+def test_code_version_forms() -> None:
+    sha = head_sha()
+    tree = code_version({"git": {"sha": sha, "dirty": False}})
+    assert tree.startswith("tree:") and code_version({"git": {"sha": sha, "dirty": True}}) == tree + "+dirty"
+    assert code_version({"git": {"sha": "f" * 40}}) == "commit:ffffffffffff"  # not in this checkout
+    assert code_version({"git": {"sha": None}, "versions": {"tolman": "0.1.0"}}) == "tolman-0.1.0"
+
+
+def test_variant_kwargs_keeps_what_differs_from_the_recipe() -> None:
+    manifest = {"env": {"kwargs": {"obs_width": 24, "obs_height": 32, "shaping_gamma": 0.99, "held_out_goal": 0}},
+                "recipe": {"env_kwargs": {"obs_width": 57, "obs_height": 32}, "hyperparams": {"gamma": 0.99}}}
+    assert variant_kwargs(manifest) == {"obs_width": 24, "held_out_goal": 0}
+
+
+# --------------------------------------------------------------------------------------------- aggregates
+
+
+def board_grid(root: Path, **extra: Any) -> None:
+    """S2D-C1 dominates sparse on success and episode length; dense is in between."""
+    for seed in range(4):
+        fake_run(root, "sparse", seed, [0.0, 0.1 + 0.01 * seed], lengths=[500, 400 + seed], **extra)
+        fake_run(root, "dense", seed, [0.0, 0.4 + 0.05 * seed], lengths=[500, 300 - seed], **extra)
+        fake_run(root, "s2d-c1", seed, [0.0, 0.8 + 0.05 * seed], lengths=[500, 100 + seed], **extra)
+
+
+def test_board_statistics_and_probability_of_improvement(tmp_path: Path) -> None:
+    board_grid(tmp_path / "runs")
+    fake_run(tmp_path / "runs", "dense", 9, [0.0, 0.0], status="failed")
+    fake_run(tmp_path / "runs", "d2s-c1", 0, [0.0, 0.0], status="running")
+    runs, _ = collect([tmp_path / "runs"])
+    board = build_board(runs, reps=300)
+    assert (board.n_runs, board.n_complete) == (14, 12)
+    rows = {(r["schedule"], r["metric"]): r for r in board.rows}
+    s2d = rows[("s2d-c1", "success_rate")]
+    assert s2d["n_runs"] == 4 and s2d["iqm"] == pytest.approx(iqm([0.8, 0.85, 0.9, 0.95]))
+    assert s2d["mean"] == pytest.approx(0.875) and s2d["ci_low"] <= s2d["iqm"] <= s2d["ci_high"]
+    assert rows[("dense", "success_rate")]["n_incomplete"] == 1 and rows[("dense", "success_rate")]["n_runs"] == 4
+    orphan = rows[("d2s-c1", "success_rate")]  # only an incomplete run: a row that says so, no numbers
+    assert orphan["n_runs"] == 0 and orphan["n_incomplete"] == 1 and orphan["iqm"] is None
+    assert ("s2d-c1", "sharpness") not in rows  # never probed: no row rather than a made-up one
+    poi = {(r["metric"], r["baseline"]): r for r in board.poi if r["method"] == "s2d-c1"}
+    assert {b for _, b in poi} == {"sparse", "dense"}
+    for metric in ("success_rate", "episode_length", "success_auc"):  # shorter episodes count as better
+        assert poi[(metric, "sparse")]["probability"] == 1.0 and poi[(metric, "sparse")]["ci_low"] == 1.0
+    assert "sharpness" not in {m for m, _ in poi}  # no direction, no probability of improvement
+
+
+def test_cli_aggregates_are_recomputed_from_runs_csv_alone(tmp_path: Path,
+                                                           capsys: pytest.CaptureFixture[str]) -> None:
+    board_grid(tmp_path / "runs")
+    first = tmp_path / "first"
+    assert cli_main(["leaderboard", str(tmp_path / "runs"), "-o", str(first / "leaderboard.csv"), "--md",
+                     str(first / "leaderboard.md"), "--plots", str(first / "plots"), "--reps", "300"]) == 0
+    printed = capsys.readouterr().out
+    assert "## Tolman/CrossMaze-v0 (held_out_goal=2) · eval/held_out · recipe default" in printed
+    assert "| s2d-c1 | 1.00 [1.00, 1.00] | 1.00 [1.00, 1.00] |" in printed
+    runs = read_csv(first / "runs.csv")
+    assert len(runs) == 12 and {r["status"] for r in runs} == {"complete"}
+    board = read_csv(first / "leaderboard.csv")
+    assert list(board[0])[:9] == ["env", "kwargs", "split", "recipe", "schedule", "steps", "n_runs", "n_incomplete",
+                                  "metric"]
+    assert {"iqm", "mean", "ci_low", "ci_high"} <= set(board[0])
+    assert (first / "improvement.csv").is_file() and (first / "leaderboard.md").read_text().startswith("# Leaderboard")
+    pngs = sorted(p.name for p in (first / "plots").glob("*.png"))
+    assert len(pngs) == 2 and pngs[0].startswith("curves_") and pngs[1].startswith("profile_")
+    assert all((first / "plots" / p).stat().st_size > 10_000 for p in pngs)
+    shutil.rmtree(tmp_path / "runs")  # the run directories are gone: runs.csv is all there is
+    second = tmp_path / "second"
+    assert cli_main(["leaderboard", str(first / "runs.csv"), "-o", str(second / "leaderboard.csv"),
+                     "--reps", "300"]) == 0
+    for name in ("leaderboard.csv", "improvement.csv"):
+        assert (second / name).read_bytes() == (first / name).read_bytes()
+
+
+@pytest.mark.parametrize(("flag", "column", "make"), [
+    ("--pool-budgets", "budgets", lambda root: fake_run(root, "sparse", 9, [0.0, 0.3], steps=200)),
+    ("--pool-versions", "code versions", lambda root: fake_run(root, "sparse", 9, [0.0, 0.3], dirty=True)),
+])
+def test_different_budgets_or_versions_are_not_pooled_without_a_flag(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str], flag: str, column: str, make: Any) -> None:
+    board_grid(tmp_path / "runs")
+    make(tmp_path / "runs")
+    out = tmp_path / "lb.csv"
+    assert cli_main(["leaderboard", str(tmp_path / "runs"), "-o", str(out), "--reps", "200"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith(f"tolman: error: conflicting {column}") and flag in err and "\n" not in err
+    assert not out.exists()
+    assert cli_main(["leaderboard", str(tmp_path / "runs"), "-o", str(out), "--reps", "200", flag]) == 0
+    sparse = [r for r in read_csv(out) if r["schedule"] == "sparse" and r["metric"] == "success_rate"]
+    assert sparse[0]["n_runs"] == "5"
+    if flag == "--pool-budgets":
+        assert sparse[0]["steps"] == "mixed"
+
+
+def test_empty_directory_is_one_line_exit_2(tmp_path: Path) -> None:
+    proc = subprocess.run([sys.executable, "-m", "tolman.cli", "leaderboard", str(tmp_path), "-o",
+                           str(tmp_path / "lb.csv")], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("tolman: error: no RUN_DIRs"), proc.stderr
+
+
+@pytest.mark.parametrize(("setup", "needle"), [
+    (lambda root: fake_run(root, "sparse", 0, [0.0], status="running"), "no complete runs among the 1 found"),
+    (lambda root: None, "does not exist"),
+])
+def test_bad_leaderboard_input_is_one_line_exit_2(tmp_path: Path, capsys: pytest.CaptureFixture[str], setup: Any,
+                                                  needle: str) -> None:
+    root = tmp_path / "runs"
+    setup(root)
+    assert cli_main(["leaderboard", str(root), "-o", str(tmp_path / "lb.csv")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("tolman: error:") and needle in err and "\n" not in err, err
