@@ -38,7 +38,6 @@ from typing import Any
 
 import gymnasium as gym
 import torch
-from sb3_contrib import RecurrentPPO
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from stable_baselines3.common.logger import Logger
 from stable_baselines3.common.vec_env import VecEnv, VecNormalize
@@ -54,6 +53,7 @@ from tolman.agents.rnd import RNDCallback, RNDRewardWrapper
 from tolman.agents.run_lock import run_dir_lock
 from tolman.agents.runfiles import atomic_write_json
 from tolman.agents.schedule_callback import RewardScheduleCallback
+from tolman.agents.threads import ThreadSwitch
 from tolman.agents.transition_points import schedule_for_env
 from tolman.agents.vec_env_guard import EnvWorkerDied, worker_failure
 from tolman.schedules import Schedule
@@ -104,8 +104,10 @@ class TrainConfig:
     start_method: str | None = None
     """multiprocessing start method for ``subproc``; default forkserver on Linux, else spawn."""
     torch_threads: int | None = None
-    """Intra-op threads of the learner; default 1. On a small shared CPU, intra-op threads spin against the env
-    workers: measured on 2 cores, RecurrentPPO fell from 105 to 9 steps/s going from 1 to 2 threads."""
+    """Intra-op threads of the learner while the env workers step (rollouts); default: the recipe's
+    ``threads.rollout`` (1). On a small CPU, intra-op threads spin against the env workers: measured on 2 cores,
+    RecurrentPPO fell from 105 to 9 steps/s going from 1 to 2 threads. Updates use the recipe's
+    ``threads.update`` (see :class:`~tolman.agents.threads.ThreadSwitch`)."""
     progress: bool | None = None
     """Progress bar: True, False, or None for "only on a terminal"."""
 
@@ -160,6 +162,7 @@ class _Run:
         self.manifest: dict[str, Any] = {}
         self.model: Any = None
         self.schedule_cb: RewardScheduleCallback | None = None
+        self.threads_cb: ThreadSwitch | None = None
         self.progress_cb: ProgressCallback | None = None
         self.rnd: RNDRewardWrapper | None = None
         self.last_checkpoint_step: int | None = None
@@ -178,6 +181,8 @@ class _Run:
                 self.session["steps_per_s"] = round(rate, 2)
                 self.session["end_step"] = int(self.model.num_timesteps)
                 self.manifest["steps_per_s"] = round(rate, 2)
+        if self.threads_cb is not None:
+            self.manifest["threads"] = self.threads_cb.used
         self.manifest["updated_at"] = now_iso()
         atomic_write_json(self.run_dir / "manifest.json", self.manifest)
 
@@ -317,13 +322,14 @@ def build_vec_env_stack(
 
 def _build_model(run: _Run, venv: VecEnv, recipe: Recipe, ckpt: Checkpoint | None, device: str) -> Any:
     cfg = run.cfg
+    algo = recipe.algo_class()  # RecurrentPPO, or SequencePPO when the recipe sets minibatch
     if ckpt is None:
-        model = RecurrentPPO(
+        model = algo(
             recipe.policy, venv, seed=cfg.seed, device=device, verbose=0,
             policy_kwargs=recipe.resolved_policy_kwargs(), **recipe.learner_kwargs(venv.num_envs),
         )
     else:
-        model = RecurrentPPO.load(ckpt.path, env=venv, device=device)
+        model = algo.load(ckpt.path, env=venv, device=device)  # keeps minibatch and its order seed
         # The saved _last_obs belongs to the old processes' episodes; None makes learn() reset the new envs
         # (in the mode the schedule is in at this step) and zero the LSTM state.
         model._last_obs = None
@@ -345,7 +351,8 @@ def _attach_logger(model: Any, run_dir: Path, progress_rows: list[dict[str, Any]
 
 
 def _callbacks(run: _Run, recipe: Recipe, point: ResumePoint, extra: Sequence[BaseCallback]) -> list[BaseCallback]:
-    """The trainer's hooks, in order: reward schedule, RND, checkpoints, evaluation, progress, then ``extra``."""
+    """The trainer's hooks, in order: thread switch, reward schedule, RND, checkpoints, evaluation, progress, then
+    ``extra``."""
     cfg, schedule = run.cfg, run.schedule
     run.schedule_cb = RewardScheduleCallback(
         schedule, stage_switches=run.manifest["stage_switches"], ent_before=cfg.ent_before, ent_after=cfg.ent_after,
@@ -356,7 +363,11 @@ def _callbacks(run: _Run, recipe: Recipe, point: ResumePoint, extra: Sequence[Ba
     rollout = recipe.n_steps * int(run.manifest["n_envs"])
     checkpoint_every = cfg.checkpoint_every or max(rollout, cfg.steps // 10)
     eval_every = cfg.steps // 10 if cfg.eval_every is None else cfg.eval_every
-    hooks: list[BaseCallback] = [run.schedule_cb]
+    threads = recipe.torch_threads()
+    if cfg.torch_threads is not None:  # the option keeps meaning "threads while the envs step"
+        threads["rollout_threads"] = cfg.torch_threads
+    run.threads_cb = ThreadSwitch(**threads)
+    hooks: list[BaseCallback] = [run.threads_cb, run.schedule_cb]
     if run.rnd is not None:
         hooks.append(RNDCallback(run.rnd))
     hooks.append(EveryStepsCallback(checkpoint_every, run.checkpoint))
@@ -413,12 +424,13 @@ def train(config: TrainConfig, *, callbacks: Sequence[BaseCallback] = ()) -> Tra
     run_dir = Path(cfg.out) if cfg.out is not None else default_run_dir(cfg.env_id, cfg.schedule, cfg.seed)
     env_kwargs = learner_env_kwargs(env_id, recipe.gamma, recipe.env_kwargs, cfg.env_kwargs)
     check_env_builds(env_id, {**env_kwargs, "reward": schedule.stages[0]})
+    recipe.learner_kwargs(cfg.n_envs or recipe.n_envs or cpu_count())  # a minibatch.count that can't fit fails now
 
     with run_dir_lock(run_dir):  # one writer per RUN_DIR, from the first read of it to the last write
         point = resume_point(run_dir, run_identity(cfg), resume=cfg.resume, n_envs=cfg.n_envs)
         if point.complete:
             return _already_complete(point)
-        torch.set_num_threads(cfg.torch_threads or 1)
+        torch.set_num_threads(cfg.torch_threads or int(recipe.torch_threads()["rollout_threads"]))
         device = _device(cfg.device)
         run = _begin_session(cfg, env_id, env_kwargs, recipe, schedule, point, device)
         return _run_session(run, env_id, env_kwargs, recipe, point, device, callbacks)

@@ -535,3 +535,28 @@ def test_vecnormalize_stats_checkpointed_and_restored(tmp_path: Path) -> None:
     count = Count()
     train(TrainConfig(**base, resume=True), callbacks=[count])
     assert count.start_count == pytest.approx(saved.ret_rms.count)  # statistics continue, not restart
+
+
+def test_sequence_minibatch_recipe_trains_resumes_and_records_threads(tmp_path: Path) -> None:
+    """A recipe with ``minibatch`` trains SequencePPO (and resumes as one); the manifest records the threads."""
+    recipe = tmp_path / "seq.yaml"
+    recipe.write_text(FAKE_RECIPE.replace("  batch_size: 64\n", "  minibatch: {sequences: chunks, length: 8, count: 2}\n"
+                                          "  threads: {rollout: 1, update: 1}\n"))
+    out = tmp_path / "r"
+    base = dict(env_id=FAKE, schedule="sparse", steps=256, out=out, recipe=str(recipe), n_envs=2, vec_env="dummy",
+                checkpoint_every=64, eval_every=0, progress=False)
+    first = train(TrainConfig(**base), callbacks=[KillAt(130)])
+    assert first.status == "interrupted"
+    second = train(TrainConfig(**base, resume=True))
+    assert second.status == "complete"
+    m = manifest(out)
+    assert m["recipe"]["minibatch"] == {"sequences": "chunks", "length": 8, "count": 2}
+    assert m["threads"]["rollout_threads"] == 1 and m["threads"]["update_threads"] == 1
+    from tolman.agents.sequence_ppo import SequencePPO
+
+    newest = list_checkpoints(out)[-1][1]
+    assert SequencePPO.load(newest).minibatch["count"] == 2
+    with pytest.raises(ValueError, match="minibatch.count"):
+        recipe.write_text(FAKE_RECIPE.replace("  batch_size: 64\n", "  minibatch: {sequences: envs, count: 5}\n"))
+        train(TrainConfig(**{**base, "out": tmp_path / "bad"}))
+    assert not (tmp_path / "bad").exists()
