@@ -119,3 +119,11 @@ def test_info_layout_hash_matches_the_layout(env_id: str, make_env) -> None:
     assert info["layout_hash"] == expected
     for a in (0, 1, 2, 0):
         assert env.step(a)[4]["layout_hash"] == expected
+
+
+def test_a_folder_named_like_a_packaged_layout_does_not_shadow_it(tmp_path, monkeypatch) -> None:
+    (tmp_path / "cross").mkdir()
+    monkeypatch.chdir(tmp_path)
+    assert load_layout("cross").hash == GOLDEN_HASHES["cross"]
+    with pytest.raises(ValueError, match="does not exist"):
+        load_layout("missing.txt")

@@ -13,6 +13,7 @@ from collections.abc import Iterator
 from typing import Any
 
 import numpy as np
+import gymnasium as gym
 import pytest
 from conftest import SMALL, Step, drive
 
@@ -60,7 +61,10 @@ def test_terminated_episode_shaping_telescopes_to_minus_phi0(env_id: str, make_e
 @pytest.mark.parametrize("env_id", env_ids())
 def test_truncated_episode_keeps_the_last_potential(env_id: str, make_env) -> None:
     gamma = 0.999  # γ^T stays large enough (≥ 0.37 at T = 1000) for Φ(s_T) to show in the sum
-    env = make_env(env_id, reward="dense", shaping_gamma=gamma, **SMALL)
+    # The mazes' registered 20,000 steps would make γ^T·Φ(s_T) vanish: truncate at 1,000 at most (the rule does not
+    # depend on the limit; tests/test_protocol.py checks a full 20,000-step truncation).
+    limit = min(gym.spec(env_id).max_episode_steps, 1000)
+    env = make_env(env_id, reward="dense", shaping_gamma=gamma, max_episode_steps=limit, **SMALL)
     u = env.unwrapped
     # Walk well into the potential's radius (not into the goal), then turn in place until the TimeLimit truncates.
     high = 0.4 * u.potential_fn(0.0, 0.0)

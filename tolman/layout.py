@@ -167,8 +167,9 @@ _LAYOUT_DIR = "layouts"
 def load_layout(name: str | Path, cell_size: float = 1.0) -> Layout:
     """Load a packaged layout by name (``"cross"``) or any layout file by path."""
     path = Path(name)
-    if path.suffix == ".txt" or path.exists():
-        if not path.exists():
+    # A packaged name must not be shadowed by a folder of that name in the working directory: only files count.
+    if path.suffix == ".txt" or path.is_file():
+        if not path.is_file():
             raise ValueError(f"layout: file {str(path)!r} does not exist")
         return parse_layout(path.read_text(), source=str(path), cell_size=cell_size)
     resource = resources.files("tolman.mazes").joinpath(_LAYOUT_DIR, f"{name}.txt")
