@@ -12,8 +12,8 @@ from __future__ import annotations
 from collections.abc import Iterator
 from typing import Any
 
-import numpy as np
 import gymnasium as gym
+import numpy as np
 import pytest
 from conftest import SMALL, Step, drive
 
