@@ -540,8 +540,8 @@ def test_vecnormalize_stats_checkpointed_and_restored(tmp_path: Path) -> None:
 def test_sequence_minibatch_recipe_trains_resumes_and_records_threads(tmp_path: Path) -> None:
     """A recipe with ``minibatch`` trains SequencePPO (and resumes as one); the manifest records the threads."""
     recipe = tmp_path / "seq.yaml"
-    recipe.write_text(FAKE_RECIPE.replace("  batch_size: 64\n", "  minibatch: {sequences: chunks, length: 8, count: 2}\n"
-                                          "  threads: {rollout: 1, update: 1}\n"))
+    chunks = "  minibatch: {sequences: chunks, length: 8, count: 2}\n  threads: {rollout: 1, update: 1}\n"
+    recipe.write_text(FAKE_RECIPE.replace("  batch_size: 64\n", chunks))
     out = tmp_path / "r"
     base = dict(env_id=FAKE, schedule="sparse", steps=256, out=out, recipe=str(recipe), n_envs=2, vec_env="dummy",
                 checkpoint_every=64, eval_every=0, progress=False)
