@@ -123,11 +123,16 @@ def _colors(schedules: Sequence[str]) -> dict[str, Any]:
     return {s: fixed[s] if s in fixed else next(others) for s in schedules}
 
 
+def _layout(fig: Any) -> None:
+    # Fixed margins: tight_layout measures every text extent, most of a figure's cost at leaderboard sizes.
+    fig.subplots_adjust(left=0.09, right=0.98, bottom=0.16, top=0.88, wspace=0.32)
+
+
 def _save(fig: Any, path: Path) -> None:
     import matplotlib.pyplot as plt
 
     buffer = io.BytesIO()
-    fig.savefig(buffer, format="png", dpi=110)
+    fig.savefig(buffer, format="png", dpi=100)
     plt.close(fig)
     atomic_write_bytes(path, buffer.getvalue())
 
@@ -141,59 +146,83 @@ def _grid(curves: Sequence[tuple[np.ndarray, np.ndarray]]) -> tuple[np.ndarray, 
     return grid, np.stack([np.interp(grid, s, v) for s, v in curves])
 
 
+def _run_curves(rows: Sequence[Mapping[str, Any]], metric: str) -> list[tuple[np.ndarray, np.ndarray]]:
+    by_run: dict[str, list[tuple[float, float]]] = defaultdict(list)
+    for row in rows:
+        value = to_float(row.get(metric))
+        if value is not None:
+            by_run[str(row["run"])].append((float(row["step"]), value))
+    return [(np.array([p[0] for p in pairs]), np.array([p[1] for p in pairs]))
+            for pairs in (sorted(v) for v in by_run.values())]
+
+
 def plot_curves(curve_rows: Sequence[Mapping[str, Any]], out_dir: Path, *, reps: int = DEFAULT_REPS,
                 seed: int = 0) -> list[Path]:
     """One PNG per (env, kwargs, split, recipe): IQM over complete runs with its 95 % CI band for each schedule
-    and metric panel, and the schedules' transition points as dotted lines in their colour."""
+    and metric panel, and the schedules' transition points as dotted lines in their colour.
+
+    Every point of every curve is estimated first, in one stacked bootstrap (:func:`iqm_estimates`), then drawn.
+    """
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     from rliable import plot_utils
 
-    written = []
     complete = [r for r in curve_rows if r.get("status") == "complete"]
-    for key, rows in sorted(_sections(complete).items()):
-        panels = [(m, label) for m, label in _CURVE_PANELS if any(to_float(r.get(m)) is not None for r in rows)]
-        if not panels:
-            continue
-        by_schedule: dict[str, dict[str, list[Mapping[str, Any]]]] = defaultdict(lambda: defaultdict(list))
-        switches: dict[str, set[int]] = defaultdict(set)
+    # (section, metric, schedule) -> (grid, n runs, index of its first column in `columns`)
+    planned: dict[tuple[tuple[str, str, str, str], str, str], tuple[np.ndarray, int, int]] = {}
+    columns: list[np.ndarray] = []
+    switches: dict[tuple[tuple[str, str, str, str], str], set[int]] = defaultdict(set)
+    sections = sorted(_sections(complete).items())
+    for key, rows in sections:
+        by_schedule: dict[str, list[Mapping[str, Any]]] = defaultdict(list)
         for row in rows:
-            by_schedule[str(row["schedule"])][str(row["run"])].append(row)
-            switches[str(row["schedule"])].update(int(t) for t in str(row.get("switch_steps") or "").split(";") if t)
-        schedules = sorted(by_schedule, key=schedule_order)
-        colors = _colors(schedules)
-        fig, axes = plt.subplots(1, len(panels), figsize=(5.2 * len(panels), 4.2), squeeze=False)
-        for ax, (metric, label) in zip(axes[0], panels, strict=True):
-            drawn = []
-            for schedule in schedules:
-                curves = []
-                for run_rows in by_schedule[schedule].values():
-                    pairs = sorted((float(r["step"]), to_float(r.get(metric))) for r in run_rows)
-                    pairs = [(s, v) for s, v in pairs if v is not None]
-                    if pairs:
-                        curves.append((np.array([p[0] for p in pairs]), np.array([p[1] for p in pairs])))
+            by_schedule[str(row["schedule"])].append(row)
+            switches[(key, str(row["schedule"]))].update(
+                int(t) for t in str(row.get("switch_steps") or "").split(";") if t)
+        for metric, _ in _CURVE_PANELS:
+            for schedule, schedule_rows in by_schedule.items():
+                curves = _run_curves(schedule_rows, metric)
                 if not curves:
                     continue
                 grid, values = _grid(curves)
-                if not len(grid):
-                    continue
-                ests = iqm_estimates([values[:, j] for j in range(len(grid))], reps=reps, seed=seed)
-                name = f"{schedule} (n={len(curves)})"
-                # One call per schedule: each has its own evaluation steps.
+                if len(grid):
+                    planned[(key, metric, schedule)] = (grid, len(curves), len(columns))
+                    columns.extend(values[:, j] for j in range(len(grid)))
+    estimates = iqm_estimates(columns, reps=reps, seed=seed) if columns else []
+    written = []
+    for key, _ in sections:
+        panels = [(m, label) for m, label in _CURVE_PANELS if any(k[:2] == (key, m) for k in planned)]
+        if not panels:
+            continue
+        schedules = sorted({k[2] for k in planned if k[0] == key}, key=schedule_order)
+        colors = _colors(schedules)
+        fig, axes = plt.subplots(1, len(panels), figsize=(5.2 * len(panels), 4.2), squeeze=False)
+        for ax, (metric, label) in zip(axes[0], panels, strict=True):
+            # One rliable call per set of schedules evaluated at the same steps (usually all of them).
+            by_grid: dict[tuple[float, ...], list[str]] = defaultdict(list)
+            for schedule in schedules:
+                if (key, metric, schedule) in planned:
+                    by_grid[tuple(planned[(key, metric, schedule)][0])].append(schedule)
+            for grid_key, members in by_grid.items():
+                points, intervals, names = {}, {}, {}
+                for schedule in members:
+                    grid, n, first = planned[(key, metric, schedule)]
+                    ests = estimates[first:first + len(grid)]
+                    names[schedule] = f"{schedule} (n={n})"
+                    points[names[schedule]] = np.array([e.value for e in ests])
+                    intervals[names[schedule]] = np.array([[e.low for e in ests], [e.high for e in ests]])
                 plot_utils.plot_sample_efficiency_curve(
-                    grid, {name: np.array([e.value for e in ests])},
-                    {name: np.array([[e.low for e in ests], [e.high for e in ests]])}, algorithms=[name],
-                    colors={name: colors[schedule]}, xlabel="env steps", ylabel=label, ax=ax, labelsize="medium",
-                    ticklabelsize="small", marker="o", linewidth=2)
-                for t in sorted(switches[schedule]):
+                    np.array(grid_key), points, intervals, algorithms=list(points),
+                    colors={names[s]: colors[s] for s in members}, xlabel="env steps", ylabel=label, ax=ax,
+                    labelsize="medium", ticklabelsize="small", marker="" if len(grid_key) > 12 else ".", linewidth=2)
+            for schedule in (s for s in schedules if (key, metric, s) in planned):
+                for t in sorted(switches[(key, schedule)]):
                     ax.axvline(t, color=colors[schedule], linestyle=":", linewidth=1.3)
-                drawn.append(name)
-            if drawn:
-                ax.legend(fontsize=7, loc="best")
+        axes[0][0].legend(fontsize=7, loc="best")  # one legend: every panel has the same schedules
         fig.suptitle(f"{section_title(*key)}: IQM and 95 % CI over runs; dotted: transition points", fontsize=9)
-        fig.tight_layout()
+        _layout(fig)
         path = Path(out_dir) / f"curves_{slug(*key)}.png"
         _save(fig, path)
         written.append(path)
@@ -203,37 +232,43 @@ def plot_curves(curve_rows: Sequence[Mapping[str, Any]], out_dir: Path, *, reps:
 def plot_profiles(run_rows: Sequence[Mapping[str, Any]], out_dir: Path, *, reps: int = DEFAULT_REPS,
                   seed: int = 0) -> list[Path]:
     """One PNG per (env, kwargs, split, recipe): rliable performance profiles (fraction of runs whose final
-    held-out success exceeds τ) with 95 % CIs, one panel per success metric."""
+    held-out success exceeds τ) with 95 % CIs, one panel per success metric (all estimated in one bootstrap)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     from rliable import plot_utils
 
-    taus = np.linspace(0.0, 1.0, 101)
-    written = []
+    taus = np.linspace(0.0, 1.0, 51)
     complete = [r for r in run_rows if r.get("status") == "complete"]
-    for key, rows in sorted(_sections(complete).items()):
-        metrics = [m for m in ("success_rate", "success_tight") if any(to_float(r.get(m)) is not None for r in rows)]
+    samples: dict[tuple[tuple[str, str, str, str], str, str], list[float]] = defaultdict(list)
+    sections = sorted(_sections(complete).items())
+    for key, rows in sections:
+        for metric in ("success_rate", "success_tight"):
+            for row in rows:
+                value = to_float(row.get(metric))
+                if value is not None:
+                    samples[(key, metric, str(row["schedule"]))].append(value)
+    labels = {k: "\x1f".join([*k[0], k[1], k[2]]) for k in samples}  # flat keys for one stacked call
+    profiles, cis = performance_profiles({labels[k]: v for k, v in samples.items()}, taus, reps=reps, seed=seed)
+    written = []
+    for key, _ in sections:
+        metrics = [m for m in ("success_rate", "success_tight") if any(k[:2] == (key, m) for k in samples)]
         if not metrics:
             continue
         fig, axes = plt.subplots(1, len(metrics), figsize=(5.2 * len(metrics), 4.2), squeeze=False)
         for ax, metric in zip(axes[0], metrics, strict=True):
-            samples: dict[str, list[float]] = defaultdict(list)
-            for row in rows:
-                value = to_float(row.get(metric))
-                if value is not None:
-                    samples[str(row["schedule"])].append(value)
-            ordered = {f"{s} (n={len(samples[s])})": samples[s] for s in sorted(samples, key=schedule_order)}
-            profiles, cis = performance_profiles(ordered, taus, reps=reps, seed=seed)
-            colors = _colors(sorted(samples, key=schedule_order))
+            schedules = sorted((k[2] for k in samples if k[:2] == (key, metric)), key=schedule_order)
+            colors = _colors(schedules)
+            names = {s: f"{s} (n={len(samples[(key, metric, s)])})" for s in schedules}
             plot_utils.plot_performance_profiles(
-                profiles, taus, performance_profile_cis=cis, ax=ax,
-                colors={k: colors[k.rsplit(" (", 1)[0]] for k in ordered}, xlabel=f"final held-out {metric} (τ)",
+                {names[s]: profiles[labels[(key, metric, s)]] for s in schedules}, taus,
+                performance_profile_cis={names[s]: cis[labels[(key, metric, s)]] for s in schedules}, ax=ax,
+                colors={names[s]: colors[s] for s in schedules}, xlabel=f"final held-out {metric} (τ)",
                 ylabel="fraction of runs > τ", labelsize="medium", ticklabelsize="small", legend=False)
-            ax.legend(fontsize=7, loc="best")
+        axes[0][0].legend(fontsize=7, loc="best")
         fig.suptitle(f"{section_title(*key)}: performance profiles, 95 % CI", fontsize=9)
-        fig.tight_layout()
+        _layout(fig)
         path = Path(out_dir) / f"profile_{slug(*key)}.png"
         _save(fig, path)
         written.append(path)

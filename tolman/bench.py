@@ -24,7 +24,12 @@ from tolman.registry import check_ids, env_ids, get_spec
 from tolman.validation import positive_int
 
 #: Other benches, as (module, function taking the ``bench`` subparsers): they live next to what they measure.
-BENCHES: tuple[tuple[str, str], ...] = (("tolman.agents.bench_train", "add_bench_train_parser"),)
+BENCHES: tuple[tuple[str, str], ...] = (
+    ("tolman.agents.bench_train", "add_bench_train_parser"),
+    ("tolman.agents.bench_sweep", "add_bench_sweep_parser"),
+    ("tolman.agents.bench_sweep", "add_bench_leaderboard_parser"),
+    ("tolman.probes.bench", "add_bench_probes_parser"),
+)
 
 #: MiniWorld ``MiniWorld-TMazeLeft-v0`` steps/s (Xvfb + llvmpipe), one process on the reference 2-core
 #: machine, from the Foundation issue. A fixed reference, not re-measured here (MiniWorld needs an X server).
