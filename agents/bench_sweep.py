@@ -11,7 +11,9 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import csv
+import io
 import json
 import tempfile
 import time
@@ -174,7 +176,8 @@ def measure_leaderboard(n_runs: int, plots: bool = True) -> list[LeaderboardSpee
         out = root / "out"
         t0 = time.perf_counter()
         argv = ["leaderboard", str(root / "runs"), "-o", str(out / "leaderboard.csv"), "--md", str(out / "lb.md")]
-        code = cli_main([*argv, "--plots", str(out / "plots")] if plots else argv)
+        with contextlib.redirect_stdout(io.StringIO()):  # the tables of 500 synthetic runs are not the result here
+            code = cli_main([*argv, "--plots", str(out / "plots")] if plots else argv)
         whole = time.perf_counter() - t0
         if code != 0:
             raise RuntimeError("bench leaderboard: tolman leaderboard failed")

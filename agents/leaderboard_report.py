@@ -23,8 +23,9 @@ __all__ = ["markdown", "plot_curves", "plot_profiles", "section_title", "slug"]
 #: Metrics shown in the Markdown table, in order (others stay in the CSV).
 _TABLE_METRICS = ("success_rate", "success_tight", "success_auc", "episode_length", "episode_length_median",
                   "sharpness")
-#: Metrics with a probability-of-improvement table in the Markdown (the rest are in improvement.csv).
-_POI_METRICS = ("success_rate", "success_tight", "episode_length")
+#: Metrics with a probability-of-improvement table in the Markdown (all are in improvement.csv): success within
+#: the tight limit where eval.csv has it (within 20,000 steps success saturates in the mazes), and episode length.
+_POI_METRICS = ("success_tight", "episode_length")
 #: Learning-curve panels: the metric and its y-axis label.
 _CURVE_PANELS = (("success_rate", "held-out success (full limit)"), ("success_tight", "held-out success (tight limit)"),
                  ("episode_length", "held-out episode length"))
@@ -95,6 +96,9 @@ def markdown(board_rows: Sequence[Mapping[str, Any]], poi_rows: Sequence[Mapping
         lines.append("")
         for metric in _POI_METRICS:
             pairs = [r for r in poi_by.get(key, []) if r["metric"] == metric]
+            if not pairs and metric == "success_tight":  # an eval.csv from before the tight limit
+                metric = "success_rate"
+                pairs = [r for r in poi_by.get(key, []) if r["metric"] == metric]
             if not pairs:
                 continue
             baselines = sorted({str(r["baseline"]) for r in pairs}, key=schedule_order)

@@ -14,6 +14,7 @@
 from __future__ import annotations
 
 import os
+import sys
 import tempfile
 import time
 from collections.abc import Iterator, Sequence
@@ -89,6 +90,7 @@ def claim_cpus(n: int, *, among: Sequence[int] | None = None, poll_s: float = 1.
         raise ValueError(f"--cpus-per-trial {n} is more than the {len(cores)} cores this process may use")
     folder = cpu_lock_dir()
     deadline = None if timeout_s is None else time.monotonic() + timeout_s
+    waited = False
     while True:
         stack = ExitStack()
         got: list[int] = []
@@ -103,6 +105,10 @@ def claim_cpus(n: int, *, among: Sequence[int] | None = None, poll_s: float = 1.
         if len(got) == n:
             break
         stack.close()  # never hold some cores while waiting for others: two waiters cannot deadlock
+        if not waited:
+            waited = True
+            print(f"tolman sweep: waiting for {n} free core(s) of {cores} (held by other trials)", file=sys.stderr,
+                  flush=True)
         if deadline is not None and time.monotonic() > deadline:
             raise TimeoutError(f"no {n} free cores among {cores} within {timeout_s} s")
         time.sleep(poll_s)

@@ -410,6 +410,20 @@ def test_ray_sweep_on_a_local_ray_instance(tmp_path: Path, fake_dir: Path) -> No
 # ------------------------------------------------------------------------------------------------ CLI
 
 
+def test_readme_main_command_is_the_smoke_sweep_and_ci_runs_it() -> None:
+    import re
+
+    section = (ROOT / "README.md").read_text().split("## Quickstart", 1)[1]
+    block = re.search(r"```[a-z]*\n(.*?)```", section, re.S)
+    assert block is not None
+    install, _, main_job = block.group(1).splitlines()[0].partition(" && ")
+    assert 'pip install -c constraints.txt -e ".[dev,ray]"' in install  # the ray extra: the Ray test runs in CI
+    sweep, _, board = main_job.partition(" && ")
+    assert sweep.startswith("tolman sweep --preset smoke --out ") and board.startswith("tolman leaderboard ")
+    ci = (ROOT / ".ci" / "run").read_text()
+    assert '-e ".[dev,ray]"' in ci and 'MAIN_JOB="$(quickstart_line 1)"' in ci and 'bash -c "$MAIN_JOB"' in ci
+
+
 def test_cli_dry_run_lists_the_plan(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
     assert cli_main(["sweep", "--preset", "smoke", "--dry-run", "--out", str(tmp_path / "s")]) == 0
     text = capsys.readouterr().out
