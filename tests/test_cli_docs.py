@@ -32,7 +32,8 @@ def quickstart_commands() -> list[str]:
 def test_quickstart_has_install_and_test_commands() -> None:
     commands = quickstart_commands()
     assert len(commands) == 2
-    assert "pip install -c constraints.txt" in commands[0] and "tolman bench envs" in commands[0]
+    assert "pip install -c constraints.txt" in commands[0] and "tolman sweep --preset smoke" in commands[0]
+    assert "tolman leaderboard" in commands[0]
     assert "pytest" in commands[1]
     ci = (ROOT / ".ci" / "run").read_text()
     assert "quickstart_line 2" in ci  # CI checks its command against the README's ...
