@@ -376,10 +376,13 @@ def test_tiny_cli_train_writes_run_files(tmp_path: Path) -> None:
     recipe = tiny_recipe(tmp_path, "CnnLstmPolicy", MAZE_TINY)
     code = cli_main(["train", "--env", "Tolman/CrossMaze-v0", "--schedule", "s2d-c2", "--seed", "1", "--steps", "2048",
                      "--out", str(out), "--recipe", recipe, "--n-envs", "2", "--checkpoint-every", "640",
-                     "--eval-every", "1024", "--no-progress"])
+                     "--eval-every", "1024", "--no-progress",
+                     # An untrained agent's evaluation under the paper's 20,000-step limit is most of the cost.
+                     "--env-kwargs", json.dumps({"max_episode_steps": 500})])
     assert code == 0
     m = manifest(out)
     assert m["status"] == "complete" and m["num_timesteps"] == 2048 and m["seed"] == 1
+    assert m["env"]["max_episode_steps"] == 500
     assert m["env"]["id"] == "Tolman/CrossMaze-v0" and m["env"]["kwargs"]["obs_width"] == 24
     assert m["eval_env"]["kwargs"]["split"] == "eval"
     assert m["schedule"]["switch_steps"] == [410]  # 2M of 10M, scaled to 2048 steps
