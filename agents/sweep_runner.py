@@ -11,12 +11,9 @@ their last checkpoint are lost.
 from __future__ import annotations
 
 import json
-import signal
 import sys
-import threading
 import time
-from collections.abc import Callable, Iterator, Sequence
-from contextlib import contextmanager
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -26,6 +23,7 @@ from tqdm import tqdm
 from tolman.agents.executors import LocalExecutor, Outcome, RayExecutor, log_path
 from tolman.agents.run_results import read_manifest, read_run
 from tolman.agents.runfiles import atomic_write_json
+from tolman.agents.stop_signals import stop_on_signals
 from tolman.agents.sweep import Trial
 from tolman.agents.sweep_claims import claim_dir, holder, sweep_dir
 
@@ -188,29 +186,6 @@ class _Eta:
         return left / (done / elapsed)
 
 
-@contextmanager
-def _stop_requests() -> Iterator[dict[str, str | None]]:
-    """SIGINT/SIGTERM become a stop request (the loop then stops its trials in order); a second one is immediate."""
-    flag: dict[str, str | None] = {"signal": None}
-    if threading.current_thread() is not threading.main_thread():
-        yield flag
-        return
-
-    def handler(signum: int, frame: Any) -> None:
-        if flag["signal"] is not None:
-            raise KeyboardInterrupt
-        flag["signal"] = signal.Signals(signum).name
-        print(f"\ntolman: {flag['signal']} received; stopping the running trials (each checkpoints)",
-              file=sys.stderr, flush=True)
-
-    previous = {s: signal.signal(s, handler) for s in (signal.SIGTERM, signal.SIGINT)}
-    try:
-        yield flag
-    finally:
-        for sig, old in previous.items():
-            signal.signal(sig, old)
-
-
 def _busy_holder(trial: Trial, out: Path) -> int | None:
     """The PID of another process holding ``trial`` (its sweep claim or its RUN_DIR lock), else None."""
     pid = holder(claim_dir(out, trial.name))
@@ -278,7 +253,7 @@ def run_sweep(
         say(f"{_summary(outcome, out)}  [{status_text()}]")
 
     try:
-        with _stop_requests() as stop:
+        with stop_on_signals("stopping the running trials (each checkpoints)") as stop:
             while (queue or executor.running()) and stop["signal"] is None:
                 now = time.monotonic()
                 for trial in [t for t in queue if not_before.get(t.name, 0) <= now]:

@@ -26,9 +26,7 @@ from __future__ import annotations
 
 import importlib.util
 import math
-import signal
 import sys
-import threading
 import time
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
@@ -53,6 +51,7 @@ from tolman.agents.rnd import RNDCallback, RNDRewardWrapper
 from tolman.agents.run_lock import run_dir_lock
 from tolman.agents.runfiles import atomic_write_json
 from tolman.agents.schedule_callback import RewardScheduleCallback
+from tolman.agents.stop_signals import stop_on_signals
 from tolman.agents.threads import ThreadSwitch
 from tolman.agents.transition_points import schedule_for_env
 from tolman.agents.vec_env_guard import EnvWorkerDied, worker_failure
@@ -227,30 +226,6 @@ class _Run:
             manifest=dict(self.manifest),
         )
 
-# ---------------------------------------------------------------------------------------------- signals
-
-
-@contextmanager
-def _stop_on_signals() -> Iterator[dict[str, str | None]]:
-    """Turn the first SIGTERM/SIGINT into a stop request; a second one interrupts at once."""
-    flag: dict[str, str | None] = {"signal": None}
-    if threading.current_thread() is not threading.main_thread():
-        yield flag  # signal handlers can only be installed from the main thread
-        return
-
-    def handler(signum: int, frame: Any) -> None:
-        if flag["signal"] is not None:
-            raise KeyboardInterrupt
-        flag["signal"] = signal.Signals(signum).name
-        print(f"\ntolman: {flag['signal']} received; checkpointing at the next env step", file=sys.stderr,
-              flush=True)
-
-    previous = {s: signal.signal(s, handler) for s in (signal.SIGTERM, signal.SIGINT)}
-    try:
-        yield flag
-    finally:
-        for sig, old in previous.items():
-            signal.signal(sig, old)
 
 
 # ---------------------------------------------------------------------------------------------- steps of train()
@@ -382,7 +357,7 @@ def _callbacks(run: _Run, recipe: Recipe, point: ResumePoint, extra: Sequence[Ba
 def _learn(run: _Run, hooks: list[BaseCallback], rollout: int, resumed: bool) -> TrainResult:
     """Train to the budget (or to a stop signal), then the final evaluation and checkpoint."""
     cfg, model = run.cfg, run.model
-    with _stop_on_signals() as stop:
+    with stop_on_signals("checkpointing at the next env step") as stop:
         hooks = [*hooks, StopFlagCallback(lambda: stop["signal"] is not None)]
         remaining = max(cfg.steps - model.num_timesteps, 0)
         if remaining > 0:
