@@ -8,7 +8,8 @@ BUDGET, measured 2026-12-14 on the 2-core machine (README, "Learning per step"):
 trained 0.335 vs random 0.060 of 200 episodes; 10 min 52 s wall (part of it sharing the 2 cores). Seeds 1
 and 2 with the same code give 0.340 and 0.325. The same recipe is at 0.14-0.19 training success at 50-60k and
 0.30-0.40 at 130-150k, so 150k leaves a wide margin over the 0.11 this test needs while keeping CI's whole run
-near a quarter of an hour.
+near a quarter of an hour. Rerun 2026-12-16 after the trainer gained per-phase torch threads (``threads.update:
+auto``): 0.275 vs 0.060 (seed 0, 32 min wall beside other jobs), still well above the 0.11 needed.
 """
 
 from __future__ import annotations
