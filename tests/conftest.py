@@ -67,6 +67,18 @@ USER_DIR = _install_user_maze()
 BUILTIN_IDS = [spec.id for spec in BUILTIN_SPECS]
 #: Every registered id: the built-ins and the user maze.
 ENV_IDS = env_ids()
+#: A tiny MLP-LSTM recipe for :class:`tolman.testing.FakeMazeEnv`'s vector observations: the pipeline, not
+#: learning, is under test (train, run-integrity and sweep tests).
+FAKE_LSTM_RECIPE = """
+"*":
+  policy: MlpLstmPolicy
+  n_steps: 32
+  batch_size: 64
+  n_epochs: 1
+  gamma: 0.9
+  policy_kwargs: {lstm_hidden_size: 8, shared_lstm: true, enable_critic_lstm: false, net_arch: []}
+  eval: {episodes: 2}
+"""
 #: Small observations: fast, and still larger than every maze's features need for the checks here.
 SMALL: dict[str, int] = {"obs_width": 24, "obs_height": 16}
 

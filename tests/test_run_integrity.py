@@ -19,6 +19,7 @@ from typing import Any
 import gymnasium as gym
 import psutil
 import pytest
+from conftest import FAKE_LSTM_RECIPE
 from stable_baselines3.common.callbacks import BaseCallback
 
 import tolman  # noqa: F401  (registers the Tolman/* ids)
@@ -32,16 +33,7 @@ FAKE = "Fake/IntegrityMaze-v0"
 if FAKE not in gym.registry:
     gym.register(FAKE, entry_point="tolman.testing:FakeMazeEnv")
 
-RECIPE = """
-"*":
-  policy: MlpLstmPolicy
-  n_steps: 32
-  batch_size: 64
-  n_epochs: 1
-  gamma: 0.9
-  policy_kwargs: {lstm_hidden_size: 8, shared_lstm: true, enable_critic_lstm: false, net_arch: []}
-  eval: {episodes: 2}
-"""
+RECIPE = FAKE_LSTM_RECIPE
 
 #: ``python trainer.py ARGS`` = ``tolman train ARGS`` with the fake registered (also in spawned env workers,
 #: which import this file as their main module). With GO set, it first touches GO.<pid>.ready and waits for GO,

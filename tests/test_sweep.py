@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from conftest import FAKE_LSTM_RECIPE
 
 from tolman.agents.executors import LocalExecutor, make_executor
 from tolman.agents.run_lock import run_dir_lock
@@ -50,17 +51,7 @@ if get_spec("Fake/SweepMaze-v0") is None:
     tolman.register("Fake/SweepMaze-v0", "tolman.testing:FakeMazeEnv", max_episode_steps=1000,
                     eval_split=EvalSplit(split="eval"), family="fake")
 '''
-FAKE_RECIPE = """
-"*":
-  policy: MlpLstmPolicy
-  n_steps: 32
-  batch_size: 64
-  n_epochs: 1
-  gamma: 0.9
-  n_envs: 2
-  policy_kwargs: {lstm_hidden_size: 8, shared_lstm: true, enable_critic_lstm: false, net_arch: []}
-  eval: {episodes: 2}
-"""
+FAKE_RECIPE = FAKE_LSTM_RECIPE.replace("  gamma: 0.9\n", "  gamma: 0.9\n  n_envs: 2\n")
 
 
 @pytest.fixture(scope="module")

@@ -15,6 +15,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 import pytest
+from conftest import FAKE_LSTM_RECIPE
 from stable_baselines3.common.callbacks import BaseCallback
 
 import tolman  # noqa: F401  (registers the Tolman/* ids)
@@ -30,17 +31,7 @@ FAKE = "Fake/TrainMaze-v0"
 if FAKE not in gym.registry:
     gym.register(FAKE, entry_point="tolman.testing:FakeMazeEnv")
 
-#: A tiny MLP-LSTM learner for the fake's vector observations: the pipeline, not learning, is under test.
-FAKE_RECIPE = """
-"*":
-  policy: MlpLstmPolicy
-  n_steps: 32
-  batch_size: 64
-  n_epochs: 1
-  gamma: 0.9
-  policy_kwargs: {lstm_hidden_size: 8, shared_lstm: true, enable_critic_lstm: false, net_arch: []}
-  eval: {episodes: 2}
-"""
+FAKE_RECIPE = FAKE_LSTM_RECIPE
 
 #: A tiny CNN learner for real envs at toy frame sizes.
 TINY_RECIPE = """

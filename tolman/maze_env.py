@@ -275,7 +275,6 @@ class TolmanEnv(gym.Env):
 
     # ---------------------------------------------------------- observation
     def _camera(self, width: int, height: int) -> tuple[np.ndarray, np.ndarray]:
-        self._check_open()
         if self.regions is not None:
             self._show_regions(self.regions.regions_at(self._x, self._y, margin=self._CLIP_MARGIN))
         eye = (self._x, self._y, self.eye_height)
