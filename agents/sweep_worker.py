@@ -40,7 +40,7 @@ EXIT_BUSY = 75
 #: Environment variable with the PID of the process that started the trial.
 PARENT_ENV = "TOLMAN_SWEEP_PARENT"
 #: Seconds between looks at the parent PID.
-_WATCH_S = 0.5
+_WATCH_S = 0.1
 
 
 def result_path(out: Path, name: str) -> Path:

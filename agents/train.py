@@ -174,7 +174,7 @@ class _Run:
             self.manifest["num_timesteps"] = int(self.model.num_timesteps)
         if self.schedule_cb is not None:
             self.manifest["stage_switches"] = list(self.schedule_cb.stage_switches)
-        if self.progress_cb is not None and self.progress_cb.model is not None:
+        if self.progress_cb is not None and getattr(self.progress_cb, "model", None) is not None:
             rate = self.progress_cb.steps_per_s
             if math.isfinite(rate):
                 self.session["steps_per_s"] = round(rate, 2)

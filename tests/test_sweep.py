@@ -299,11 +299,11 @@ def test_a_trial_held_elsewhere_is_skipped_or_waited_for(tmp_path: Path, fake_di
 
 
 def _sweep_cmd(fake_dir: Path, out: Path) -> list[str]:
-    # Three trials on two slots: the third starts when one of the first two is complete. 4096 steps leave a trial
-    # mid-run long enough not to finish between the check and the kill (with 1280 the test failed once under load,
-    # most likely that way).
+    # Three trials on two slots: the third starts when one of the first two is complete. 16384 steps leave a trial
+    # mid-run long enough to see its sweep die before it finishes (with 1280 and 4096 an orphan sometimes finished
+    # first: its manifest step lags the real one, and the parent watch looks every 0.1 s).
     return [sys.executable, "-m", "tolman.cli", "sweep", "--envs", FAKE_ID, "--schedules", "sparse,dense,s2d-c1",
-            "--seeds", "0", "--steps", "4096", "--recipe", str(fake_dir / "fake.yaml"), "--workers", "2",
+            "--seeds", "0", "--steps", "16384", "--recipe", str(fake_dir / "fake.yaml"), "--workers", "2",
             "--no-progress", "--out", str(out)]
 
 

@@ -302,6 +302,20 @@ def test_sigterm_resume_keeps_schedule_position(tmp_path: Path, fake_recipe: str
     assert again.status == "complete" and len(manifest(out)["sessions"]) == 2
 
 
+def test_a_stop_at_the_final_step_resumes_to_complete(tmp_path: Path, fake_recipe: str) -> None:
+    # A SIGTERM on the budget's last step leaves nothing to train on resume: learn() then starts no callbacks,
+    # and the resumed session must still close the run as complete (it raised AttributeError once, in a sweep).
+    out = tmp_path / "r"
+    base = dict(env_id=FAKE, schedule="dense", steps=512, out=out, recipe=fake_recipe, n_envs=2, vec_env="dummy",
+                checkpoint_every=256, eval_every=1024, env_kwargs={"episode_length": (5, 30)}, progress=False)
+    first = train(TrainConfig(**base), callbacks=[KillAt(512)])
+    assert first.status == "interrupted" and manifest(out)["num_timesteps"] == 512
+    second = train(TrainConfig(**base, resume=True))
+    m = manifest(out)
+    assert second.status == "complete" and m["status"] == "complete" and m["num_timesteps"] == 512
+    assert [s["start_step"] for s in m["sessions"]] == [0, 512]
+
+
 def test_resume_before_switch_continues_in_first_stage(tmp_path: Path, fake_recipe: str) -> None:
     out = tmp_path / "early"
     base = dict(env_id=FAKE, schedule="d2s@1500", steps=2048, out=out, recipe=fake_recipe, n_envs=2, vec_env="dummy",
