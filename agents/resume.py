@@ -122,15 +122,33 @@ def _check_same_run(old: dict[str, Any], identity: dict[str, Any], run_dir: Path
             )
 
 
-def resume_point(run_dir: Path, identity: dict[str, Any], *, resume: bool, n_envs: int | None) -> ResumePoint:
+def _check_same_env_kwargs(old: dict[str, Any], env_kwargs: dict[str, Any], run_dir: Path) -> None:
+    # A different max_episode_steps or obs size would splice two protocols into one timeline. Compared as JSON,
+    # which is how the manifest stored them (tuples read back as lists).
+    def canonical(kwargs: Any) -> str:
+        return json.dumps(kwargs, sort_keys=True, default=str)
+
+    had = old.get("env", {}).get("kwargs")
+    if had is not None and canonical(had) != canonical(json.loads(canonical(env_kwargs))):
+        changed = sorted(k for k in {*had, *env_kwargs} if canonical(had.get(k)) != canonical(env_kwargs.get(k)))
+        raise ValueError(
+            f"{run_dir} was trained with env kwargs {', '.join(f'{k}={had.get(k)!r}' for k in changed)}, not "
+            f"{', '.join(f'{k}={env_kwargs.get(k)!r}' for k in changed)}; resume it with the same --env-kwargs "
+            "(and recipe env_kwargs) or choose another --out"
+        )
+
+
+def resume_point(run_dir: Path, identity: dict[str, Any], *, resume: bool, n_envs: int | None,
+                 env_kwargs: dict[str, Any] | None = None) -> ResumePoint:
     """Decide where the session starts, and set aside checkpoints newer than the newest valid one.
 
     :param identity: the :data:`IDENTITY` values of the requested run.
+    :param env_kwargs: the requested run's resolved env kwargs (recipe and user kwargs merged); None: not checked.
     :param resume: the user asked to continue an existing run.
     :param n_envs: the requested ``n_envs`` (None: whatever the run has).
     :raises ValueError: the RUN_DIR holds another run, an existing run without ``resume``, a different
-        ``n_envs``, an unreadable manifest, or files but no manifest (with or without ``resume``: it never
-        restarts from step 0 over existing files).
+        ``n_envs`` or different env kwargs, an unreadable manifest, or files but no manifest (with or without
+        ``resume``: it never restarts from step 0 over existing files).
     """
     old = read_manifest(run_dir / "manifest.json")
     if old is None:
@@ -146,6 +164,8 @@ def resume_point(run_dir: Path, identity: dict[str, Any], *, resume: bool, n_env
     _check_same_run(old, identity, run_dir)
     if n_envs is not None and n_envs != old.get("n_envs"):
         raise ValueError(f"{run_dir} was trained with n_envs={old.get('n_envs')}; resume needs the same")
+    if env_kwargs is not None:
+        _check_same_env_kwargs(old, env_kwargs, run_dir)
 
     ckpt = find_valid_checkpoint(run_dir)
     if ckpt is None:

@@ -402,7 +402,7 @@ def train(config: TrainConfig, *, callbacks: Sequence[BaseCallback] = ()) -> Tra
     recipe.learner_kwargs(cfg.n_envs or recipe.n_envs or cpu_count())  # a minibatch.count that can't fit fails now
 
     with run_dir_lock(run_dir):  # one writer per RUN_DIR, from the first read of it to the last write
-        point = resume_point(run_dir, run_identity(cfg), resume=cfg.resume, n_envs=cfg.n_envs)
+        point = resume_point(run_dir, run_identity(cfg), resume=cfg.resume, n_envs=cfg.n_envs, env_kwargs=env_kwargs)
         if point.complete:
             return _already_complete(point)
         torch.set_num_threads(cfg.torch_threads or int(recipe.torch_threads()["rollout_threads"]))

@@ -379,3 +379,28 @@ def test_negative_step_counts_name_their_flag(flag: str, tmp_path: Path, recipe:
     err = stderr_lines(capsys.readouterr().err)
     assert len(err) == 1 and err[0].startswith(f"tolman: error: {flag}: step count '-1' is negative"), err
     assert not (tmp_path / "x").exists()
+
+
+def test_resume_with_other_env_kwargs_is_refused_and_changes_nothing(tmp_path: Path, recipe: str) -> None:
+    # Another episode limit or obs size would splice two protocols into one timeline: same refusal as another seed.
+    out = tmp_path / "run"
+    first = train(fake_config(out, recipe, 1024), callbacks=[StopAt(512)])
+    assert first.status == "interrupted"
+    before = snapshot(out)
+    with pytest.raises(ValueError, match=r"env kwargs episode_length=25, not episode_length=40"):
+        train(fake_config(out, recipe, 1024, resume=True, env_kwargs={"episode_length": 40}))
+    assert snapshot(out) == before
+    assert train(fake_config(out, recipe, 1024, resume=True)).status == "complete"
+
+
+def test_cli_resume_with_other_env_kwargs_is_one_line_exit_2(tmp_path: Path, recipe: str,
+                                                              capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "run"
+    assert train(fake_config(out, recipe, 1024), callbacks=[StopAt(512)]).status == "interrupted"
+    args = cli_args(out, recipe, 1024, "--resume")
+    args[args.index("--env-kwargs") + 1] = '{"episode_length": 40}'
+    capsys.readouterr()
+    assert cli_main(["train", *args]) == 2
+    err = stderr_lines(capsys.readouterr().err)
+    assert len(err) == 1 and err[0].startswith("tolman: error:")
+    assert "episode_length=25, not episode_length=40" in err[0]

@@ -27,7 +27,7 @@ from tolman.agents.sequence_buffer import (
     SequenceRolloutBuffer,
     SequenceSampler,
 )
-from tolman.agents.sequence_ppo import SequencePPO
+from tolman.agents.sequence_ppo import SequencePPO, lstm_over_pieces
 from tolman.testing import FakeMazeEnv
 
 N_STEPS, N_ENVS = 16, 3
@@ -349,7 +349,44 @@ def test_save_and_load_keep_the_minibatches(tmp_path: Path) -> None:
     assert isinstance(loaded.rollout_buffer, SequenceDictRolloutBuffer)
     assert loaded.minibatch == MinibatchSpec.parse(CHUNKS).to_dict() and loaded.batch_size is None
     assert loaded.order_seed == model.order_seed  # drawn once without a seed, then kept
+    assert loaded.policy._process_sequence is lstm_over_pieces
     loaded.learn(N_STEPS * N_ENVS, reset_num_timesteps=False)
+
+
+class _CountingLSTM(torch.nn.LSTM):
+    calls = 0
+
+    def forward(self, *args: Any, **kwargs: Any) -> Any:
+        type(self).calls += 1
+        return super().forward(*args, **kwargs)
+
+
+@pytest.mark.parametrize("inner_start", [False, True], ids=["starts-at-first-steps", "start-inside-a-sequence"])
+def test_fused_lstm_equals_the_per_step_loop(inner_start: bool) -> None:
+    from sb3_contrib.common.recurrent.policies import RecurrentActorCriticPolicy
+
+    torch.manual_seed(0)
+    n_seq, length, dim, hidden = 5, 7, 6, 4
+    lstm = _CountingLSTM(dim, hidden)
+    features = torch.randn(n_seq * length, dim, requires_grad=True)
+    states = (torch.randn(1, n_seq, hidden), torch.randn(1, n_seq, hidden))
+    starts = torch.zeros(n_seq, length)
+    starts[[0, 3], 0] = 1.0  # two pieces begin an episode, the others continue from their stored state
+    if inner_start:
+        starts[2, 4] = 1.0
+    results = []
+    for fn in (RecurrentActorCriticPolicy._process_sequence, lstm_over_pieces):
+        _CountingLSTM.calls = 0
+        lstm.zero_grad()
+        features.grad = None
+        out, (h, c) = fn(features, states, starts.flatten(), lstm)
+        (out.square().sum() + h.sum() + c.sum()).backward()
+        results.append((out.detach(), h.detach(), c.detach(), features.grad.clone(),
+                        [p.grad.clone() for p in lstm.parameters()], _CountingLSTM.calls))
+    (loop_out, loop_h, loop_c, loop_fg, loop_pg, loop_calls), (out, h, c, fg, pg, calls) = results
+    assert loop_calls == length and calls == (length if inner_start else 1)
+    for got, want in ((out, loop_out), (h, loop_h), (c, loop_c), (fg, loop_fg), *zip(pg, loop_pg, strict=True)):
+        torch.testing.assert_close(got, want, rtol=1e-5, atol=1e-6)
 
 
 def test_sequence_ppo_rejects_batch_size_and_a_missing_minibatch() -> None:
