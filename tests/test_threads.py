@@ -171,13 +171,14 @@ def test_bench_variants_change_one_thing() -> None:
     assert apply_variant(default, "threads:1").torch_threads() == {"rollout_threads": 1, "update_threads": 1}
     assert apply_variant(default, "threads:all").torch_threads()["update_threads"] == cpu_count()
     assert apply_variant(apply_variant(default, "threads:1"), "threads:auto") == default
-    chunks = apply_variant(default, "chunks:32:4+threads:1")
+    stock = apply_variant(default, "rollout")
+    assert stock.algo_class() is RecurrentPPO and stock.learner_kwargs(8)["batch_size"] == 8 * stock.n_steps
+    chunks = apply_variant(stock, "chunks:32:4+threads:1")
     assert chunks.algo_class() is SequencePPO and "batch_size" not in chunks.hyperparams
     assert chunks.learner_kwargs(8)["minibatch"] == {"sequences": "chunks", "length": 32, "count": 4}
     assert chunks.threads["update"] == 1
-    assert {k: v for k, v in default.hyperparams.items() if k != "batch_size"} == chunks.hyperparams
-    back = apply_variant(chunks, "rollout")
-    assert back.algo_class() is RecurrentPPO and back.learner_kwargs(8)["batch_size"] == 8 * back.n_steps
+    assert {k: v for k, v in stock.hyperparams.items() if k != "batch_size"} == chunks.hyperparams
+    assert apply_variant(chunks, "rollout").hyperparams == stock.hyperparams
     assert apply_variant(default, "envs:4").minibatch == {"sequences": "envs", "count": 4}
 
 
