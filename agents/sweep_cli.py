@@ -88,12 +88,15 @@ def run_sweep_command(args: argparse.Namespace) -> int:
     if args.dry_run:
         _print_plan(trials, out, preset, dry_run=True)
         return 0
+    if args.export is not None and args.export.exists() and not args.export.is_dir():
+        raise ValueError(f"--export {args.export} is an existing file, not a folder")
     cpus = args.cpus_per_trial if args.cpus_per_trial is not None else (preset.cpus_per_trial if preset else 1)
     executor = make_executor(args.executor, out, cpus, args.workers, args.address)
     try:
         _print_plan(trials, out, preset, dry_run=False)
         print(f"executor {executor.name}: {executor.slots} trial(s) at once, {executor.cpus_per_trial} CPU(s) each")
-        report = run_sweep(trials, out, executor, busy=args.busy, progress=False if args.no_progress else None)
+        report = run_sweep(trials, out, executor, busy=args.busy, progress=False if args.no_progress else None,
+                           export=args.export)
     finally:
         executor.close()
     new = report.complete - report.already_complete
@@ -132,5 +135,7 @@ def add_sweep_parser(subparsers: Any) -> argparse.ArgumentParser:
     parser.add_argument("--dry-run", action="store_true", help="print the trials and their state; run nothing")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.add_argument("--out", required=True, type=Path, help="sweep folder: one RUN_DIR per trial")
+    parser.add_argument("--export", type=Path, help="copy each complete trial's manifest, eval.csv, progress.csv "
+                        "and probe CSVs into EXPORT/NAME/ (a folder to commit; tolman leaderboard reads it)")
     parser.set_defaults(func=run_sweep_command)
     return parser

@@ -26,6 +26,7 @@ from tolman.agents.runfiles import atomic_write_json
 from tolman.agents.stop_signals import stop_on_signals
 from tolman.agents.sweep import Trial
 from tolman.agents.sweep_claims import claim_dir, holder, sweep_dir
+from tolman.agents.sweep_export import export_run
 
 __all__ = ["BUSY_POLICIES", "PlannedTrial", "SweepReport", "format_duration", "plan", "run_sweep"]
 
@@ -200,6 +201,7 @@ def run_sweep(
     busy: str = "wait",
     progress: bool | None = None,
     echo: Callable[[str], None] | None = None,
+    export: Path | None = None,
 ) -> SweepReport:
     """Run every trial of ``trials`` that is not complete yet on ``executor``; see the module docstring.
 
@@ -207,6 +209,9 @@ def run_sweep(
         ``skip`` it.
     :param progress: the progress bar: True, False, or None for "only on a terminal".
     :param echo: where summary lines go (default: printed, above the bar).
+    :param export: copy each complete trial's result files into ``export/NAME/``
+        (:func:`~tolman.agents.sweep_export.export_run`): those complete before this sweep at its start, the
+        others as they complete.
     :raises ValueError: see :func:`plan`, or an unknown ``busy``.
     """
     if busy not in BUSY_POLICIES:
@@ -221,6 +226,10 @@ def run_sweep(
         "written_at": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
     })
     queue = [p.trial for p in planned if p.state != "complete"]
+    if export is not None:
+        for p in planned:
+            if p.state == "complete":
+                export_run(out / p.trial.name, Path(export) / p.trial.name)
     not_before: dict[str, float] = {}
     announced: set[str] = set()
     eta = _Eta(planned)
@@ -241,6 +250,8 @@ def run_sweep(
             not_before[name] = time.monotonic() + _BUSY_BACKOFF_S
             return
         if outcome.status == "complete":
+            if export is not None:
+                export_run(out / name, Path(export) / name)
             report.complete += 1
             eta.finish(name)
             bar.update(1)

@@ -267,9 +267,16 @@ def test_local_sweep_skips_complete_and_resumes_failed(tmp_path: Path, fake_dir:
     make_failed_run(trials[2], out, at_step=200)
     assert [p.state for p in plan(trials, out)] == ["new", "new", "resume"]
     lines: list[str] = []
-    report = run_sweep(trials, out, LocalExecutor(out, 1, workers=2), progress=False, echo=lines.append)
+    export = tmp_path / "results"
+    report = run_sweep(trials, out, LocalExecutor(out, 1, workers=2), progress=False, echo=lines.append,
+                       export=export)
     assert report.ok and report.complete == 3 and not report.failed, lines
     assert len(lines) == 3 and all(line.startswith("done    ") for line in lines), lines
+    for trial in trials:  # each complete trial's small files, byte for byte; no checkpoint
+        assert sorted(p.name for p in (export / trial.name).iterdir()) == ["eval.csv", "manifest.json",
+                                                                          "progress.csv"]
+        for name in ("eval.csv", "manifest.json", "progress.csv"):
+            assert (export / trial.name / name).read_bytes() == (out / trial.name / name).read_bytes()
     for trial in trials:
         m = manifest(out / trial.name)
         assert m["status"] == "complete" and m["num_timesteps"] >= 320
@@ -281,9 +288,26 @@ def test_local_sweep_skips_complete_and_resumes_failed(tmp_path: Path, fake_dir:
     assert [len(manifest(out / t.name)["sessions"]) for t in trials[:2]] == [1, 1]
     # Again: everything is complete, nothing starts, nothing changes.
     before = {t.name: (out / t.name / "manifest.json").read_bytes() for t in trials}
-    again = run_sweep(trials, out, LocalExecutor(out, 1, workers=2), progress=False, echo=lines.append)
+    (export / trials[0].name / "eval.csv").unlink()  # a lost copy comes back on the next run of the sweep
+    again = run_sweep(trials, out, LocalExecutor(out, 1, workers=2), progress=False, echo=lines.append,
+                      export=export)
     assert again.ok and again.already_complete == 3 and not again.outcomes
     assert {t.name: (out / t.name / "manifest.json").read_bytes() for t in trials} == before
+    assert (export / trials[0].name / "eval.csv").read_bytes() == (out / trials[0].name / "eval.csv").read_bytes()
+    # The exported folder is a leaderboard input on its own: the same runs.csv as the sweep folder's.
+    for src in (out, export):
+        assert cli_main(["leaderboard", str(src), "-o", str(tmp_path / src.name / "board.csv")]) == 0
+    assert ((tmp_path / out.name / "runs.csv").read_text().replace(str(out), "")
+            == (tmp_path / export.name / "runs.csv").read_text().replace(str(export), ""))
+
+
+def test_export_to_a_file_is_one_line_exit_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    a_file = tmp_path / "results.txt"
+    a_file.write_text("keep")
+    assert cli_main(["sweep", "--preset", "smoke", "--export", str(a_file), "--out", str(tmp_path / "s")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("tolman: error:") and "\n" not in err and "--export" in err, err
+    assert a_file.read_text() == "keep" and not (tmp_path / "s").exists()
 
 
 def test_a_trial_held_elsewhere_is_skipped_or_waited_for(tmp_path: Path, fake_dir: Path) -> None:
