@@ -1,18 +1,20 @@
-# tolman's CPU-efficient recipe: the same learner (sb3-contrib RecurrentPPO) made cheap per step.
+# tolman's CPU-efficient recipe: the same learner (sb3-contrib's RecurrentPPO, as SequencePPO: only its minibatches
+# differ) made cheap per step.
 #
-# Why each change (measured with `tolman bench train`, see the README):
+# Why each change (measured with `tolman bench train` and on RoomSeen, see the README):
 # * CompactCNN (16-32 filters, 128 features) instead of NatureCNN (32-64-64, 512): the conv stack and its dense
 #   layer are most of a forward/backward pass on a CPU.
 # * Actor and critic LSTMs of 128 (sb3-contrib's default: two of 256).
 # * 8 envs (the CPU count is the trainer's default): a policy forward costs about the same for 2 or 8 envs, so
 #   8 envs of 128 steps give the same 1024-step rollout as the paper's 2 x 512 at a fraction of the time.
-# * The whole 1024-step rollout is one minibatch, for 8 epochs (the paper: batch 128, 10 epochs). sb3-contrib's
-#   recurrent buffer cuts minibatches as contiguous env-major slices, so a small minibatch is one env's few
-#   episodes, and advantage normalisation within it blows up their noise; on RoomSeen that collapsed learning
-#   (see the rooms section). Whether the recipe learns per step as well as the paper's is what the equal-steps
-#   comparison in the README checks, on the rooms; the mazes take it over from the rooms unmeasured, as their
-#   10M-frame budget is beyond a CPU session.
-# * torch runs one intra-op thread (the trainer's default): see TrainConfig.torch_threads.
+# * Minibatches of whole sequences, shuffled (`minibatch`, SequencePPO): each epoch deals the rollout's 32-step
+#   chunks (each from its stored LSTM state) at random into 4 minibatches, for 4 epochs: 16 gradient steps per
+#   rollout. sb3-contrib's own minibatches are contiguous env-major slices (one env's few episodes), which
+#   collapsed learning on RoomSeen, so the previous default took the whole rollout as one batch for 8 epochs
+#   (8 gradient steps); this one learns as well per step at about 0.4x the wall time (README, "Re-tuning the
+#   default": 3 seeds each). More aggressive updates (8 minibatches of 16-step chunks, or lr 5e-4) collapsed to
+#   a policy that touches nothing, with entropy 0.01.
+# * torch runs one thread in rollouts and 1 or all cores in updates (`threads`, the default of every recipe).
 
 # Sections are env families (each MazeSpec's `family`): `maze` = CrossMaze and Playroom, `room` = the rooms.
 # A section named by an env id would take precedence over its family's; `"*"` is the fallback for any other family.
@@ -20,8 +22,8 @@ maze: &maze
   algo: RecurrentPPO
   policy: CnnLstmPolicy
   n_steps: 128
-  batch_size: rollout
-  n_epochs: 8
+  minibatch: &chunks {sequences: chunks, length: 32, count: 4}
+  n_epochs: 4
   learning_rate: 3.0e-4
   gamma: 0.99
   gae_lambda: 0.95
@@ -43,20 +45,18 @@ maze: &maze
   eval: {episodes: 12, deterministic: false}
   rnd: {coef: 0.5}
 
-# Rooms. Measured on RoomSeen, seed 0 (README, "Learning per step"):
-# * batch_size: rollout (see the header). With batch 128 or 256 (lr 2.5e-4 or 3e-4, entropy 0.01-0.05, with or
-#   without reward normalisation or a separate critic CNN) the policy collapsed within 30-50k steps to touching
-#   nothing (success 0); with batch 512 or 1024 it did not, and plain PPO (whose minibatches are shuffled steps)
-#   did not either.
-# * n_epochs 8: a full-batch epoch is a single gradient step; 4 of them per rollout learned nothing by 60k.
+# Rooms. Measured on RoomSeen (README, "Learning per step" and "Re-tuning the default"):
+# * minibatch (see the header). With sb3-contrib's contiguous batches of 128 or 256 (lr 2.5e-4 or 3e-4, entropy
+#   0.01-0.05, with or without reward normalisation or a separate critic CNN) the policy collapsed within 30-50k
+#   steps to touching nothing (success 0); shuffled 32-step chunks in 4 minibatches do not.
 # * lr 2.5e-4, entropy 0.01, gamma 0.99, gae_lambda 0.95 (SB3's Atari settings) with one 64-unit layer per head.
 #   The paper's optimiser settings (lr 7e-5, gamma 1.0, entropy 0.1) did not collapse but had not learned by 100k.
 room: &room
   algo: RecurrentPPO
   policy: MultiInputLstmPolicy
   n_steps: 128
-  batch_size: rollout
-  n_epochs: 8
+  minibatch: *chunks
+  n_epochs: 4
   learning_rate: 2.5e-4
   gamma: 0.99
   gae_lambda: 0.95

@@ -421,12 +421,15 @@ def test_recipe_minibatch_key(tmp_path: Path) -> None:
     lone.learner_kwargs(4)  # 16 chunks in 6 minibatches: at least 2 chunks each
 
 
-@pytest.mark.parametrize("name", ["default", "paper"])
-def test_builtin_recipes_stay_stock(name: str) -> None:
+def test_paper_recipe_stays_stock_and_default_deals_chunks() -> None:
     for env_id in ("Tolman/CrossMaze-v0", "Tolman/RoomSeen-v0"):
-        recipe = load_recipe(name, env_id)
-        assert recipe.minibatch is None and recipe.algo_class() is RecurrentPPO
-        assert "minibatch" not in recipe.learner_kwargs(8)
+        paper = load_recipe("paper", env_id)  # the paper's learner: sb3-contrib's own minibatches
+        assert paper.minibatch is None and paper.algo_class() is RecurrentPPO
+        assert "minibatch" not in paper.learner_kwargs(8)
+        default = load_recipe("default", env_id)  # the re-tuned default (README, "Re-tuning the default")
+        assert default.algo_class() is SequencePPO and "batch_size" not in default.learner_kwargs(8)
+        assert default.learner_kwargs(8)["minibatch"] == {"sequences": "chunks", "length": 32, "count": 4}
+        assert default.hyperparams["n_epochs"] == 4
 
 
 @pytest.mark.parametrize(("extra", "match"), [
