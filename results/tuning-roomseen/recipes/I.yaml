@@ -1,0 +1,40 @@
+# F with lr 1e-3 (entropy 0.03)
+room:
+  algo: RecurrentPPO
+  policy: MultiInputLstmPolicy
+  n_steps: 128
+  n_epochs: 4
+  learning_rate: 0.001
+  gamma: 0.99
+  gae_lambda: 0.95
+  ent_coef: 0.03
+  vf_coef: 0.5
+  policy_kwargs:
+    features_extractor_class: tolman.agents.networks:CompactCNN
+    features_extractor_kwargs:
+      features_dim: 128
+      convs:
+      - - 16
+        - 5
+        - 2
+      - - 32
+        - 3
+        - 2
+      - - 32
+        - 3
+        - 2
+    lstm_hidden_size: 128
+    shared_lstm: false
+    enable_critic_lstm: true
+    net_arch:
+    - 64
+  n_envs: 8
+  eval:
+    episodes: 40
+    deterministic: false
+  rnd:
+    coef: 5.0
+  minibatch:
+    sequences: chunks
+    length: 32
+    count: 4
