@@ -1,23 +1,26 @@
-# laptop: the paper's schedule grid at budgets a 2-core machine runs in about 10 hours, in chunks: running the same
+# laptop: the paper's schedule grid at budgets a 2-core machine runs in under 10 hours, in chunks: running the same
 # `tolman sweep --preset laptop --out DIR` again continues it (complete trials are skipped).
 #
-# PROVISIONAL BUDGETS. The steps below are placeholders until the learner-efficiency issue measures the smallest
-# budgets at which Only Dense and S2D reach clearly non-trivial held-out success (RoomSeen: 0.34 training success at
-# 150k with the default recipe, README "Learning per step"; the cross maze: not measured yet). Results of a sweep
-# with these budgets are not comparable with a sweep at the final ones (the leaderboard refuses to pool them).
-description: "RoomSeen (eval RoomUnseen) x 9 schedules x 5 seeds; CrossMaze goal 2 held out x 6 schedules x 3 seeds"
-wall_time: "not measured yet (provisional budgets; goal: at most about 10 hours on 2 CPU cores)"
+# Budgets, measured with the re-tuned default recipe (README, "Re-tuning the default"), one trial per core:
+# * RoomSeen 150k: held-out (RoomUnseen) success 0.2-0.47 at 150k over the tuning runs (random 0.06), about
+#   7.5 min per trial. 100k was still near random for some seeds.
+# * CrossMaze, goal 2 held out, 250k: Only Dense and Only Sparse (seed 0) both reach every training goal within
+#   20,000 steps and most within 500 by 200-250k (training episode length 450-470), 16 and 21 min per trial
+#   including the evaluations. At 100k neither had.
+# Whole preset, estimated from those per-trial times on 2 cores: 45 x 7.5 + 30 x 19 core-minutes / 2 = about 7.6 h.
+description: "RoomSeen (eval RoomUnseen) x 9 schedules x 5 seeds at 150k; CrossMaze goal 2 held out x 6 schedules x 5 seeds at 250k"
+wall_time: "about 7.6 hours on 2 CPU cores (estimated from the tuning runs' per-trial wall times; the measured figure is in results/README.md)"
 recipe: default
 cpus_per_trial: 1
 grid:
   - envs: [Tolman/RoomSeen-v0]
     schedules: [sparse, dense, s2d-c1, s2d-c2, s2d-c3, d2s-c1, d2s-c2, d2s-c3, rnd]
     seeds: 0-4
-    steps: 150k                          # provisional
+    steps: 150k
     train: {eval_every: 15k}
   - envs:
       - {id: Tolman/CrossMaze-v0, kwargs: {held_out_goal: 2}}
     schedules: [sparse, dense, s2d-c1, s2d-c2, s2d-c3, d2s-c2]
-    seeds: 0-2
-    steps: 100k                          # provisional
-    train: {eval_every: 20k}             # an evaluation of 20,000-step episodes costs up to 60k steps
+    seeds: 0-4
+    steps: 250k
+    train: {eval_every: 25k}             # an evaluation of 20,000-step episodes costs up to 60k steps
