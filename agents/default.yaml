@@ -13,7 +13,7 @@
 #   collapsed learning on RoomSeen, so the previous default took the whole rollout as one batch for 8 epochs
 #   (8 gradient steps); this one learns as well per step at about 0.4x the wall time (README, "Re-tuning the
 #   default": 3 seeds each). More aggressive updates (8 minibatches of 16-step chunks, or lr 5e-4) collapsed to
-#   a policy that touches nothing, with entropy 0.01.
+#   a policy that touches nothing with entropy 0.01; the rooms take lr 5e-4 with entropy 0.03 (below).
 # * torch runs one thread in rollouts and 1 or all cores in updates (`threads`, the default of every recipe).
 
 # Sections are env families (each MazeSpec's `family`): `maze` = CrossMaze and Playroom, `room` = the rooms.
@@ -49,7 +49,10 @@ maze: &maze
 # * minibatch (see the header). With sb3-contrib's contiguous batches of 128 or 256 (lr 2.5e-4 or 3e-4, entropy
 #   0.01-0.05, with or without reward normalisation or a separate critic CNN) the policy collapsed within 30-50k
 #   steps to touching nothing (success 0); shuffled 32-step chunks in 4 minibatches do not.
-# * lr 2.5e-4, entropy 0.01, gamma 0.99, gae_lambda 0.95 (SB3's Atari settings) with one 64-unit layer per head.
+# * lr 5e-4 and entropy 0.03 (3 seeds: held-out success at 150k 0.47 / 0.45 / 0.35, against lr 2.5e-4 and
+#   entropy 0.01's 0.28 / 0.20 / 0.30). lr 5e-4 with entropy 0.01 collapsed (entropy fell to 0.3 of ln 3 = 1.1,
+#   success 0); entropy 0.03 at lr 2.5e-4 learned no faster, and one of its 3 seeds collapsed.
+# * gamma 0.99, gae_lambda 0.95 (SB3's Atari settings) with one 64-unit layer per head.
 #   The paper's optimiser settings (lr 7e-5, gamma 1.0, entropy 0.1) did not collapse but had not learned by 100k.
 room: &room
   algo: RecurrentPPO
@@ -57,10 +60,10 @@ room: &room
   n_steps: 128
   minibatch: *chunks
   n_epochs: 4
-  learning_rate: 2.5e-4
+  learning_rate: 5.0e-4
   gamma: 0.99
   gae_lambda: 0.95
-  ent_coef: 0.01
+  ent_coef: 0.03
   vf_coef: 0.5
   policy_kwargs:
     <<: *compact

@@ -430,6 +430,8 @@ def test_paper_recipe_stays_stock_and_default_deals_chunks() -> None:
         assert default.algo_class() is SequencePPO and "batch_size" not in default.learner_kwargs(8)
         assert default.learner_kwargs(8)["minibatch"] == {"sequences": "chunks", "length": 32, "count": 4}
         assert default.hyperparams["n_epochs"] == 4
+    room = load_recipe("default", "Tolman/RoomSeen-v0").hyperparams
+    assert (room["learning_rate"], room["ent_coef"]) == (5e-4, 0.03)
 
 
 @pytest.mark.parametrize(("extra", "match"), [
