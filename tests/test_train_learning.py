@@ -4,12 +4,11 @@ On ``Tolman/RoomSeen-v0`` the ``default`` recipe, after ``BUDGET`` env steps, mu
 than a uniformly random policy does on the same episodes (6.25 % of 400 episodes, measured), by 5 points of 200
 episodes. Marked slow: ``python -m pytest -m slow``; CI runs it after the fast suite.
 
-BUDGET, measured 2026-12-14 on the 2-core machine (README, "Learning per step"): 150k steps, seed 0:
-trained 0.335 vs random 0.060 of 200 episodes; 10 min 52 s wall (part of it sharing the 2 cores). Seeds 1
-and 2 with the same code give 0.340 and 0.325. The same recipe is at 0.14-0.19 training success at 50-60k and
-0.30-0.40 at 130-150k, so 150k leaves a wide margin over the 0.11 this test needs while keeping CI's whole run
-near a quarter of an hour. Rerun 2026-12-16 after the trainer gained per-phase torch threads (``threads.update:
-auto``): 0.275 vs 0.060 (seed 0, 32 min wall beside other jobs), still well above the 0.11 needed.
+BUDGET: 150k steps, seed 0. Measured 2026-12-16 with the re-tuned default (shuffled 32-step chunks, 4 minibatches,
+4 epochs; rooms lr 5e-4, entropy 0.03): trained 0.440 vs random 0.060 of 200 episodes, 17 min 23 s wall with two
+other training runs sharing the 2 cores (about 8 min alone, from the tuning runs' 300-380 steps/s per core). The
+same recipe's held-out success at 150k over seeds 0-2 is 0.47 / 0.45 / 0.35 (README, "Re-tuning the default"), so
+the 0.11 this test needs leaves a wide margin. The previous default measured 0.335 (seeds 1, 2: 0.340, 0.325).
 """
 
 from __future__ import annotations
