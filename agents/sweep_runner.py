@@ -193,6 +193,14 @@ def _busy_holder(trial: Trial, out: Path) -> int | None:
     return pid if pid is not None else holder(out / trial.name)
 
 
+def _completed_elsewhere(trial: Trial, out: Path) -> bool:
+    try:
+        manifest = read_manifest(out / trial.name / "manifest.json")
+    except ValueError:
+        return False
+    return manifest is not None and manifest.get("status") == "complete"
+
+
 def run_sweep(
     trials: Sequence[Trial],
     out: Path,
@@ -284,6 +292,15 @@ def run_sweep(
                             say(f"waiting {trial.name}: held by PID {pid or '?'} (another sweep or tolman train)")
                         continue
                     queue.remove(trial)
+                    if trial.name in announced and _completed_elsewhere(trial, out):
+                        # The process it waited for finished it: nothing to run (no second session, no "done").
+                        report.complete += 1
+                        eta.finish(trial.name)
+                        bar.update(1)
+                        if export is not None:
+                            export_run(out / trial.name, Path(export) / trial.name)
+                        say(f"skipped {trial.name}: completed by the process it waited for")
+                        continue
                     executor.submit(trial)
                 for outcome in executor.wait(timeout=1.0 if executor.running() else 0.0):
                     handle(outcome)

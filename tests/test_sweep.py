@@ -479,3 +479,29 @@ def test_a_run_dir_of_another_budget_is_a_conflict(tmp_path: Path, fake_dir: Pat
     err = capsys.readouterr().err.strip()
     assert err.startswith("tolman: error:") and "\n" not in err and "steps=999, not 64" in err, err
     assert sorted(p.name for p in (out / trial.name).iterdir()) == ["manifest.json"]  # nothing touched
+
+
+def test_a_trial_waited_for_and_completed_elsewhere_is_not_run_again(tmp_path: Path, fake_dir: Path) -> None:
+    import threading
+
+    from tolman.agents.train import TrainConfig, train
+
+    out = tmp_path / "sweep"
+    (trial,) = fake_trials(fake_dir, "sparse", "0", 2048)
+    other = threading.Thread(target=train, args=(TrainConfig(**trial.train_kwargs(), out=out / trial.name,
+                                                             vec_env="dummy", progress=False),))
+    other.start()  # another process's `tolman train` of the same RUN_DIR (it holds the RUN_DIR lock)
+    try:
+        deadline = time.monotonic() + 60
+        while holder(out / trial.name) is None and other.is_alive():
+            assert time.monotonic() < deadline
+            time.sleep(0.05)
+        lines: list[str] = []
+        report = run_sweep([trial], out, LocalExecutor(out, 1, workers=1), busy="wait", progress=False,
+                           echo=lines.append)
+    finally:
+        other.join(120)
+    assert report.ok and report.complete == 1 and not report.outcomes, lines
+    assert lines[0].startswith(f"waiting {trial.name}: held by PID")
+    assert lines[-1] == f"skipped {trial.name}: completed by the process it waited for"
+    assert len(manifest(out / trial.name)["sessions"]) == 1  # trained once, by its holder
