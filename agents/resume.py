@@ -15,7 +15,7 @@ from typing import Any
 
 from tolman.agents.checkpoints import Checkpoint, find_valid_checkpoint, list_checkpoints
 from tolman.agents.run_lock import LOCK_NAME
-from tolman.agents.runfiles import read_csv
+from tolman.agents.runfiles import canonical_json, read_csv
 
 __all__ = ["IDENTITY", "ResumePoint", "read_manifest", "resume_point", "run_identity"]
 
@@ -123,14 +123,12 @@ def _check_same_run(old: dict[str, Any], identity: dict[str, Any], run_dir: Path
 
 
 def _check_same_env_kwargs(old: dict[str, Any], env_kwargs: dict[str, Any], run_dir: Path) -> None:
-    # A different max_episode_steps or obs size would splice two protocols into one timeline. Compared as JSON,
-    # which is how the manifest stored them (tuples read back as lists).
-    def canonical(kwargs: Any) -> str:
-        return json.dumps(kwargs, sort_keys=True, default=str)
-
+    # A different max_episode_steps or obs size would splice two protocols into one timeline. Compared as the
+    # manifest stored them (tuples read back as lists, numpy values as numbers).
     had = old.get("env", {}).get("kwargs")
-    if had is not None and canonical(had) != canonical(json.loads(canonical(env_kwargs))):
-        changed = sorted(k for k in {*had, *env_kwargs} if canonical(had.get(k)) != canonical(env_kwargs.get(k)))
+    if had is not None and canonical_json(had) != canonical_json(env_kwargs):
+        changed = sorted(k for k in {*had, *env_kwargs}
+                         if canonical_json(had.get(k)) != canonical_json(env_kwargs.get(k)))
         raise ValueError(
             f"{run_dir} was trained with env kwargs {', '.join(f'{k}={had.get(k)!r}' for k in changed)}, not "
             f"{', '.join(f'{k}={env_kwargs.get(k)!r}' for k in changed)}; resume it with the same --env-kwargs "

@@ -15,7 +15,7 @@ from typing import Any
 
 from tolman.atomic import write_bytes_atomic, write_csv_atomic, write_text_atomic
 
-__all__ = ["atomic_write_bytes", "atomic_write_csv", "atomic_write_json", "read_csv"]
+__all__ = ["atomic_write_bytes", "atomic_write_csv", "atomic_write_json", "canonical_json", "read_csv"]
 
 
 def atomic_write_bytes(path: Path, data: bytes) -> None:
@@ -28,6 +28,12 @@ def _json_default(value: Any) -> Any:
     if isinstance(value, Path):
         return str(value)
     raise TypeError(f"not JSON serialisable: {type(value).__name__}")
+
+
+def canonical_json(data: Any) -> str:
+    """``data`` as the manifest stores it (same conversions as :func:`atomic_write_json`), keys sorted: two values
+    that would be written alike compare equal (a tuple and a list, a numpy float and a float)."""
+    return json.dumps(data, sort_keys=True, default=_json_default)
 
 
 def atomic_write_json(path: Path, data: Any) -> None:

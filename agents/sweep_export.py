@@ -14,8 +14,8 @@ from tolman.agents.runfiles import atomic_write_bytes
 
 __all__ = ["RESULT_FILES", "export_run"]
 
-#: The files of a RUN_DIR that are results (small, text); probe CSVs are added from ``probes/``.
-RESULT_FILES: tuple[str, ...] = ("manifest.json", "eval.csv", "progress.csv")
+#: The files of a RUN_DIR that are results (small, text), the manifest last; probe CSVs come from ``probes/``.
+RESULT_FILES: tuple[str, ...] = ("eval.csv", "progress.csv", "manifest.json")
 
 
 def export_run(run_dir: Path, dest: Path) -> list[Path]:
@@ -29,10 +29,9 @@ def export_run(run_dir: Path, dest: Path) -> list[Path]:
         raise ValueError(f"{run_dir} has no manifest.json: not a RUN_DIR to export")
     if dest.resolve() == run_dir.resolve():
         raise ValueError(f"--export must not be the sweep folder itself ({dest})")
-    names = [n for n in RESULT_FILES[1:] if (run_dir / n).is_file()]
-    names += sorted(str(p.relative_to(run_dir)) for p in (run_dir / "probes").glob("*.csv"))
+    probes = sorted(str(p.relative_to(run_dir)) for p in (run_dir / "probes").glob("*.csv"))
     written = []
-    for name in [*names, "manifest.json"]:
+    for name in [*probes, *(n for n in RESULT_FILES if (run_dir / n).is_file())]:
         target = dest / name
         target.parent.mkdir(parents=True, exist_ok=True)
         atomic_write_bytes(target, (run_dir / name).read_bytes())

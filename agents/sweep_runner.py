@@ -250,6 +250,13 @@ def run_sweep(
         return (f"{report.complete}/{report.total} done, {len(executor.running())} running, "
                 f"{len(report.failed)} failed, eta {format_duration(eta.seconds_left())}")
 
+    def completed(name: str) -> None:
+        if export is not None:
+            export_run(out / name, Path(export) / name)
+        report.complete += 1
+        eta.finish(name)
+        bar.update(1)
+
     def handle(outcome: Outcome) -> None:
         name = outcome.trial.name
         report.outcomes.append(outcome)
@@ -258,11 +265,7 @@ def run_sweep(
             not_before[name] = time.monotonic() + _BUSY_BACKOFF_S
             return
         if outcome.status == "complete":
-            if export is not None:
-                export_run(out / name, Path(export) / name)
-            report.complete += 1
-            eta.finish(name)
-            bar.update(1)
+            completed(name)
         elif outcome.status == "interrupted" and stop["signal"] is not None:
             report.stopped.append(name)
         else:
@@ -294,11 +297,7 @@ def run_sweep(
                     queue.remove(trial)
                     if trial.name in announced and _completed_elsewhere(trial, out):
                         # The process it waited for finished it: nothing to run (no second session, no "done").
-                        report.complete += 1
-                        eta.finish(trial.name)
-                        bar.update(1)
-                        if export is not None:
-                            export_run(out / trial.name, Path(export) / trial.name)
+                        completed(trial.name)
                         say(f"skipped {trial.name}: completed by the process it waited for")
                         continue
                     executor.submit(trial)

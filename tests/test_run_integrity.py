@@ -404,3 +404,15 @@ def test_cli_resume_with_other_env_kwargs_is_one_line_exit_2(tmp_path: Path, rec
     err = stderr_lines(capsys.readouterr().err)
     assert len(err) == 1 and err[0].startswith("tolman: error:")
     assert "episode_length=25, not episode_length=40" in err[0]
+
+
+def test_env_kwargs_compare_as_the_manifest_stores_them(tmp_path: Path) -> None:
+    import numpy as np
+
+    from tolman.agents.resume import _check_same_env_kwargs
+
+    old = {"env": {"kwargs": {"shaping_gamma": 0.5, "max_episode_steps": 50, "episode_length": [5, 30]}}}
+    same = {"shaping_gamma": np.float32(0.5), "max_episode_steps": np.int64(50), "episode_length": (5, 30)}
+    _check_same_env_kwargs(old, same, tmp_path)  # numpy numbers and tuples are written as plain JSON
+    with pytest.raises(ValueError, match=r"max_episode_steps=50, not max_episode_steps=40"):
+        _check_same_env_kwargs(old, {**same, "max_episode_steps": 40}, tmp_path)
