@@ -17,10 +17,7 @@ different code versions, are an error unless ``pool_budgets`` / ``pool_versions`
 
 from __future__ import annotations
 
-import functools
-import hashlib
 import json
-import subprocess
 from collections import defaultdict
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
@@ -29,6 +26,7 @@ from typing import Any
 
 import numpy as np
 
+from tolman.agents.git_state import tree_id
 from tolman.agents.leaderboard_stats import DEFAULT_REPS, iqm_estimates, poi_estimates
 from tolman.agents.run_results import EVAL_METRICS, RunResults, find_run_dirs, read_run, to_float
 
@@ -47,8 +45,6 @@ POI_COLUMNS = ("env", "kwargs", "split", "recipe", "steps", "metric", "method", 
                "probability", "ci_low", "ci_high")
 CURVE_COLUMNS = ("run", "status", "env", "kwargs", "split", "recipe", "schedule", "seed", "steps", "switch_steps",
                  "step", *EVAL_METRICS)
-#: Files whose git tree defines a run's code version: the training code, not docs, results or probes.
-_CODE_PATHS = ("tolman", "mazes", "agents", "pyproject.toml")
 
 
 def schedule_order(schedule: str) -> tuple[int, str]:
@@ -81,31 +77,30 @@ def variant_kwargs(manifest: Mapping[str, Any]) -> dict[str, Any]:
     return kwargs
 
 
-@functools.lru_cache(maxsize=256)
-def _tree_id(sha: str) -> str | None:
-    root = Path(__file__).resolve().parents[1]
-    try:
-        proc = subprocess.run(["git", "-C", str(root), "ls-tree", sha, "--", *_CODE_PATHS], capture_output=True,
-                              text=True, timeout=10)
-    except (OSError, subprocess.SubprocessError):
-        return None
-    if proc.returncode != 0 or not proc.stdout.strip():
-        return None
-    return hashlib.sha1(proc.stdout.encode()).hexdigest()[:12]
+def _one_code_version(git: Mapping[str, Any], versions: Mapping[str, Any]) -> str:
+    sha = git.get("sha")
+    if sha:
+        tree = tree_id(str(sha))
+        base = f"tree:{tree}" if tree else f"commit:{str(sha)[:12]}"
+    else:
+        base = f"tolman-{versions.get('tolman')}"
+    return base + ("+dirty" if git.get("dirty") else "")
 
 
 def code_version(manifest: Mapping[str, Any]) -> str:
-    """``tree:<id>`` (the git trees of :data:`_CODE_PATHS` at the run's commit, so commits that only add results
-    keep the version), ``commit:<sha>`` when that commit is not in this checkout, ``tolman-<version>`` outside git;
-    ``+dirty`` when the run's working tree had uncommitted changes to tracked files."""
-    git = manifest.get("git") or {}
-    sha = git.get("sha")
-    if sha:
-        tree = _tree_id(str(sha))
-        base = f"tree:{tree}" if tree else f"commit:{str(sha)[:12]}"
-    else:
-        base = f"tolman-{(manifest.get('versions') or {}).get('tolman')}"
-    return base + ("+dirty" if git.get("dirty") else "")
+    """``tree:<id>`` (the git trees of :data:`~tolman.agents.manifest.CODE_PATHS` at the run's commit, so commits
+    that only add results keep the version), ``commit:<sha>`` when that commit is not in this checkout,
+    ``tolman-<version>`` outside git; ``+dirty`` when the run's code had uncommitted changes. A run resumed under
+    other code lists each session's version in order, joined by ``>`` (so it is not pooled with single-version
+    runs without ``--pool-versions``). Sessions written before sessions kept their own ``git`` count as the
+    top-level one."""
+    top_git, top_versions = manifest.get("git") or {}, manifest.get("versions") or {}
+    seen: list[str] = []
+    for session in manifest.get("sessions") or [{}]:
+        version = _one_code_version(session.get("git") or top_git, session.get("versions") or top_versions)
+        if version not in seen:
+            seen.append(version)
+    return ">".join(seen)
 
 
 def _switched_at(manifest: Mapping[str, Any]) -> str:

@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import datetime as dt
 import platform
-import subprocess
 from importlib import metadata
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -13,6 +12,7 @@ from typing import TYPE_CHECKING, Any
 import torch
 
 from tolman.agents.evaluation import env_episode_limit, eval_protocol
+from tolman.agents.git_state import git_info
 
 if TYPE_CHECKING:
     from tolman.agents.envs import EvalSplit
@@ -48,19 +48,6 @@ def package_versions() -> dict[str, str | None]:
         except metadata.PackageNotFoundError:
             versions[name] = None
     return versions
-
-
-def git_info() -> dict[str, Any]:
-    """SHA and dirty flag of the checkout the ``tolman`` package is imported from (None outside git)."""
-    root = Path(__file__).resolve().parent
-    try:
-        sha = subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True, text=True,
-                             timeout=5, check=True).stdout.strip()
-        status = subprocess.run(["git", "-C", str(root), "status", "--porcelain", "--untracked-files=no"],
-                                capture_output=True, text=True, timeout=5, check=True).stdout
-    except (OSError, subprocess.SubprocessError):
-        return {"sha": None, "dirty": None}
-    return {"sha": sha or None, "dirty": bool(status.strip())}
 
 
 def _cpu_model() -> str:
@@ -125,7 +112,9 @@ def initial_manifest(
     * live fields, updated during the run: ``status`` (``running`` | ``interrupted`` | ``failed`` | ``complete``),
       ``resumable``, ``num_timesteps``, ``stage_switches`` (``[{"stage", "mode", "step", "env"}]``: the step at
       which each env began its first episode in that stage), ``steps_per_s``, ``checkpoints`` (file names),
-      ``sessions`` (``[{"started_at", "start_step", "end_step", "steps_per_s"}]``, one per session),
+      ``sessions`` (``[{"started_at", "start_step", "end_step", "steps_per_s", "git", "versions"}]``, one per
+      session: a resumed run may span code versions, and each session's are kept; the top-level ``versions`` and
+      ``git`` are the latest session's),
       ``updated_at``; and, where they apply, ``error`` (status ``failed``), ``interrupted_by`` (the signal),
       ``finished_at``.
     """
@@ -151,8 +140,8 @@ def initial_manifest(
         "n_envs": n_envs,
         "vec_env": cfg.vec_env,
         "recipe": recipe.to_dict(),
-        "versions": package_versions(),
-        "git": git_info(),
+        "versions": session["versions"],
+        "git": session["git"],
         "hardware": hardware_info(device),
         "status": "running",
         "resumable": True,

@@ -44,7 +44,7 @@ from tolman.agents.callbacks import AtomicCSVWriter, EveryStepsCallback, Progres
 from tolman.agents.checkpoints import Checkpoint, save_checkpoint
 from tolman.agents.envs import check_env_id, cpu_count, eval_split_for, learner_env_kwargs, make_vec_env
 from tolman.agents.evaluation import EVAL_COLUMNS, HeldOutEvaluator
-from tolman.agents.manifest import initial_manifest, now_iso
+from tolman.agents.manifest import git_info, initial_manifest, now_iso, package_versions
 from tolman.agents.recipes import Recipe, load_recipe
 from tolman.agents.resume import ResumePoint, resume_point, run_identity
 from tolman.agents.rnd import RNDCallback, RNDRewardWrapper
@@ -252,7 +252,8 @@ def _begin_session(
         csv_path=point.run_dir / "eval.csv", rows=point.eval_rows(),
     )
     run = _Run(cfg, schedule, point.run_dir, evaluator)
-    run.session = {"started_at": now_iso(), "start_step": point.start, "end_step": point.start, "steps_per_s": None}
+    run.session = {"started_at": now_iso(), "start_step": point.start, "end_step": point.start, "steps_per_s": None,
+                   "git": git_info(), "versions": package_versions()}
     n_envs = int(point.old["n_envs"]) if point.old is not None else int(cfg.n_envs or recipe.n_envs or cpu_count())
     run.manifest = initial_manifest(
         cfg, identity=run_identity(cfg), env_id=env_id, env_kwargs=env_kwargs, eval_split=split, schedule=schedule,

@@ -172,6 +172,18 @@ def test_code_version_forms() -> None:
     assert code_version({"git": {"sha": None}, "versions": {"tolman": "0.1.0"}}) == "tolman-0.1.0"
 
 
+def test_code_version_of_a_run_resumed_under_other_code_lists_each_sessions() -> None:
+    sha = head_sha()
+    tree = code_version({"git": {"sha": sha, "dirty": False}})
+    session = {"git": {"sha": sha, "dirty": False}, "versions": {"tolman": "0.1.0"}}
+    other = {"git": {"sha": "f" * 40, "dirty": False}, "versions": {"tolman": "0.1.0"}}
+    top = {"git": other["git"], "versions": other["versions"]}
+    assert code_version({**top, "sessions": [session, other]}) == f"{tree}>commit:ffffffffffff"
+    assert code_version({**top, "sessions": [other, other]}) == "commit:ffffffffffff"
+    # Sessions written before each kept its own git count as the top-level one.
+    assert code_version({"git": session["git"], "sessions": [{"start_step": 0}, {"start_step": 9}]}) == tree
+
+
 def test_variant_kwargs_keeps_what_differs_from_the_recipe() -> None:
     manifest = {"env": {"kwargs": {"obs_width": 24, "obs_height": 32, "shaping_gamma": 0.99, "held_out_goal": 0}},
                 "recipe": {"env_kwargs": {"obs_width": 57, "obs_height": 32}, "hyperparams": {"gamma": 0.99}}}

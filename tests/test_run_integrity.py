@@ -416,3 +416,29 @@ def test_env_kwargs_compare_as_the_manifest_stores_them(tmp_path: Path) -> None:
     _check_same_env_kwargs(old, same, tmp_path)  # numpy numbers and tuples are written as plain JSON
     with pytest.raises(ValueError, match=r"max_episode_steps=50, not max_episode_steps=40"):
         _check_same_env_kwargs(old, {**same, "max_episode_steps": 40}, tmp_path)
+
+
+def test_git_info_counts_only_code_changes_as_dirty(tmp_path: Path) -> None:
+    """A README or results edit while a sweep starts trials changes nothing a trial computes, so it must not mark
+    the run dirty (the leaderboard refuses to pool dirty runs with clean ones); a change under a code path must,
+    and names the file."""
+    from tolman.agents.git_state import git_info
+
+    def git(*args: str) -> None:
+        subprocess.run(["git", "-C", str(tmp_path), *args], check=True, capture_output=True)
+
+    (tmp_path / "agents").mkdir()
+    (tmp_path / "agents" / "x.py").write_text("a = 1\n")
+    (tmp_path / "README.md").write_text("hi\n")
+    git("init", "-q")
+    git("add", ".")
+    git("-c", "user.email=t@t", "-c", "user.name=t", "commit", "-qm", "init")
+    sub = tmp_path / "agents"  # git_info is called from inside the package, not the repository root
+    clean = git_info(sub)
+    assert clean["sha"] and len(clean["sha"]) == 40 and clean == {**clean, "dirty": False, "dirty_paths": []}
+    (tmp_path / "README.md").write_text("edited\n")
+    (tmp_path / "notes.txt").write_text("untracked\n")
+    assert git_info(sub)["dirty"] is False
+    (tmp_path / "agents" / "x.py").write_text("a = 2\n")
+    assert git_info(sub) == {"sha": clean["sha"], "dirty": True, "dirty_paths": ["agents/x.py"]}
+    assert git_info(tmp_path.parent / "no-such-dir") == {"sha": None, "dirty": None, "dirty_paths": None}

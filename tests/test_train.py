@@ -286,6 +286,9 @@ def test_sigterm_resume_keeps_schedule_position(tmp_path: Path, fake_recipe: str
     assert second.status == "complete" and 2048 <= second.num_timesteps < 2048 + 2 * 32
     m = manifest(out)
     assert [s["start_step"] for s in m["sessions"]] == [0, stopped]
+    # Each session keeps its own provenance (a resume may run other code); the top level is the latest session's.
+    assert all(s["git"].keys() >= {"sha", "dirty"} and s["versions"]["tolman"] for s in m["sessions"])
+    assert m["git"] == m["sessions"][-1]["git"] and m["versions"] == m["sessions"][-1]["versions"]
     assert rec.steps[0][0] == stopped + 2  # the step count continues, it does not restart
     # The resumed episodes run in the stage in force at the checkpoint (dense: stopped > T).
     assert_switches_exact(rec, spec, 2048, 2, m["stage_switches"], start=stopped)
