@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+from collections import Counter, defaultdict
 from pathlib import Path
 from typing import Any
 
@@ -56,6 +57,8 @@ def run_leaderboard(args: argparse.Namespace) -> int:
     left_out = board.n_runs - board.n_complete
     note = (f"{board.n_runs} runs, {board.n_complete} complete" +
             (f"; {left_out} incomplete runs left out (counted in n_incomplete)" if left_out else "") + ".")
+    note += _pooled_note(runs, "code_version", "code versions", "--pool-versions")
+    note += _pooled_note(runs, "steps", "budgets", "--pool-budgets")
     from tolman.agents.leaderboard_report import markdown, plot_curves, plot_profiles
 
     text = markdown(board.rows, board.poi, note)
@@ -73,6 +76,18 @@ def run_leaderboard(args: argparse.Namespace) -> int:
             print(f"tolman: warning: no {curves_csv}; learning curves not drawn")
     print("wrote " + ", ".join(map(str, written)))
     return 0
+
+
+def _pooled_note(runs: list[dict[str, str]], column: str, what: str, flag: str) -> str:
+    """A sentence per env variant whose complete runs a pooling flag let through (several code versions or
+    budgets), so a reader of the Markdown sees what was pooled."""
+    groups: dict[tuple[str, str, str], Counter[str]] = defaultdict(Counter)
+    for row in runs:
+        if row.get("status") == "complete":
+            groups[(row["env"], row["kwargs"], row["recipe"])][row[column]] += 1
+    return "".join(f" {env} {kwargs} (recipe {recipe}) pools complete runs of {len(counts)} {what} ({flag}): "
+                   + ", ".join(f"{value or '?'} ({n} runs)" for value, n in sorted(counts.items())) + "."
+                   for (env, kwargs, recipe), counts in sorted(groups.items()) if len(counts) > 1)
 
 
 def add_leaderboard_parser(subparsers: Any) -> argparse.ArgumentParser:

@@ -263,9 +263,15 @@ def test_different_budgets_or_versions_are_not_pooled_without_a_flag(
     err = capsys.readouterr().err.strip()
     assert err.startswith(f"tolman: error: conflicting {column}") and flag in err and "\n" not in err
     assert not out.exists()
-    assert cli_main(["leaderboard", str(tmp_path / "runs"), "-o", str(out), "--reps", "200", flag]) == 0
+    md = tmp_path / "lb.md"
+    assert cli_main(["leaderboard", str(tmp_path / "runs"), "-o", str(out), "--reps", "200", flag, "--md",
+                     str(md)]) == 0
     sparse = [r for r in read_csv(out) if r["schedule"] == "sparse" and r["metric"] == "success_rate"]
     assert sparse[0]["n_runs"] == "5"
+    # The Markdown says what the flag let through, per env variant, with the run counts.
+    note = md.read_text().split("\n## ")[0]
+    assert f"pools complete runs of 2 {column} ({flag}): " in note and note.count("pools complete runs") == 1
+    assert "(1 runs)" in note and "(12 runs)" in note
     if flag == "--pool-budgets":
         assert sparse[0]["steps"] == "mixed"
 
@@ -289,3 +295,10 @@ def test_bad_leaderboard_input_is_one_line_exit_2(tmp_path: Path, capsys: pytest
     assert cli_main(["leaderboard", str(root), "-o", str(tmp_path / "lb.csv")]) == 2
     err = capsys.readouterr().err.strip()
     assert err.startswith("tolman: error:") and needle in err and "\n" not in err, err
+
+
+def test_curve_axes_label_steps_in_k_and_m() -> None:
+    from tolman.agents.leaderboard_report import _steps_label
+
+    assert [_steps_label(v) for v in (0, 500, 20_000, 150_000, 2_500_000, 10_000_000)] == [
+        "0", "500", "20k", "150k", "2.5M", "10M"]
