@@ -112,9 +112,10 @@ def initial_manifest(
     * live fields, updated during the run: ``status`` (``running`` | ``interrupted`` | ``failed`` | ``complete``),
       ``resumable``, ``num_timesteps``, ``stage_switches`` (``[{"stage", "mode", "step", "env"}]``: the step at
       which each env began its first episode in that stage), ``steps_per_s``, ``checkpoints`` (file names),
-      ``sessions`` (``[{"started_at", "start_step", "end_step", "steps_per_s", "git", "versions"}]``, one per
-      session: a resumed run may span code versions, and each session's are kept; the top-level ``versions`` and
-      ``git`` are the latest session's),
+      ``sessions`` (``[{"started_at", "updated_at", "start_step", "end_step", "steps_per_s", "git",
+      "versions"}]``, one per session; ``updated_at`` is its last manifest write, so a session's wall time is
+      ``updated_at - started_at`` even when it was killed; a resumed run may span code versions, and each
+      session's are kept; the top-level ``versions`` and ``git`` are the latest session's),
       ``updated_at``; and, where they apply, ``error`` (status ``failed``), ``interrupted_by`` (the signal),
       ``finished_at``.
     """

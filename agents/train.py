@@ -183,6 +183,8 @@ class _Run:
         if self.threads_cb is not None:
             self.manifest["threads"] = self.threads_cb.used
         self.manifest["updated_at"] = now_iso()
+        if self.session:  # a session's wall time is updated_at - started_at, whatever stopped it
+            self.session["updated_at"] = self.manifest["updated_at"]
         atomic_write_json(self.run_dir / "manifest.json", self.manifest)
 
     # ----------------------------------------------------------------- checkpoints and evaluation

@@ -289,6 +289,9 @@ def test_sigterm_resume_keeps_schedule_position(tmp_path: Path, fake_recipe: str
     # Each session keeps its own provenance (a resume may run other code); the top level is the latest session's.
     assert all(s["git"].keys() >= {"sha", "dirty"} and s["versions"]["tolman"] for s in m["sessions"])
     assert m["git"] == m["sessions"][-1]["git"] and m["versions"] == m["sessions"][-1]["versions"]
+    assert all(s["started_at"] <= s["updated_at"] for s in m["sessions"])
+    assert m["sessions"][0]["updated_at"] <= m["sessions"][1]["started_at"]
+    assert m["sessions"][-1]["updated_at"] == m["updated_at"]
     assert rec.steps[0][0] == stopped + 2  # the step count continues, it does not restart
     # The resumed episodes run in the stage in force at the checkpoint (dense: stopped > T).
     assert_switches_exact(rec, spec, 2048, 2, m["stage_switches"], start=stopped)
