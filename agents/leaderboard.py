@@ -4,7 +4,7 @@
 * ``runs.csv``: one row per RUN_DIR (:data:`RUN_COLUMNS`): what ran (env, kwargs, schedule with its resolved and
   actual transition steps, seed, budget, recipe, code version), its status, the final held-out evaluation of its
   primary goal group (the held-out goal where there is one, else every episode), the area under its held-out
-  success curve and its sharpness when probed.
+  success curve, its sharpness when probed and its wall time (``wall_s``, the sum of its sessions).
 * ``leaderboard.csv``, long format, one row per (env, kwargs, split, recipe, schedule, metric)
   (:data:`BOARD_COLUMNS`): IQM with its 95 % stratified-bootstrap CI, the mean, the complete runs it pools and the
   incomplete runs it left out.
@@ -17,6 +17,7 @@ different code versions, are an error unless ``pool_budgets`` / ``pool_versions`
 
 from __future__ import annotations
 
+import datetime as dt
 import json
 from collections import defaultdict
 from collections.abc import Iterable, Mapping, Sequence
@@ -38,7 +39,7 @@ METRICS: dict[str, int] = {"success_rate": 1, "success_tight": 1, "success_auc":
                            "episode_length_median": -1, "return": 1, "sharpness": 0}
 RUN_COLUMNS = ("run", "run_dir", "status", "env", "kwargs", "split", "recipe", "schedule", "switch_steps",
                "switched_at", "seed", "steps", "num_timesteps", "max_episode_steps", "final_step", "n_episodes",
-               "n_unfinished", *METRICS, "code_version", "git_sha", "git_dirty", "tolman_version")
+               "n_unfinished", *METRICS, "wall_s", "code_version", "git_sha", "git_dirty", "tolman_version")
 BOARD_COLUMNS = ("env", "kwargs", "split", "recipe", "schedule", "steps", "n_runs", "n_incomplete", "metric", "iqm",
                  "mean", "ci_low", "ci_high")
 POI_COLUMNS = ("env", "kwargs", "split", "recipe", "steps", "metric", "method", "baseline", "n_method", "n_baseline",
@@ -112,6 +113,19 @@ def _switched_at(manifest: Mapping[str, Any]) -> str:
     return ";".join(f"{min(v)}-{max(v)}" for _, v in sorted(steps.items()))
 
 
+def _wall_s(manifest: Mapping[str, Any]) -> float | None:
+    """Seconds the run spent in its sessions (each ``updated_at - started_at``); a one-session manifest from
+    before sessions kept ``updated_at`` uses the run's own ``updated_at``. None when a session's end is unknown."""
+    sessions = manifest.get("sessions") or []
+    total = 0.0
+    for i, session in enumerate(sessions):
+        end = session.get("updated_at") or (manifest.get("updated_at") if i == len(sessions) - 1 else None)
+        if not end or not session.get("started_at"):
+            return None
+        total += (dt.datetime.fromisoformat(end) - dt.datetime.fromisoformat(session["started_at"])).total_seconds()
+    return round(total, 1) if sessions else None
+
+
 def _auc(results: RunResults) -> float | None:
     """Area under the held-out success curve over the evaluated steps, divided by their span (mean success)."""
     steps = np.asarray(results.curve.steps, dtype=float)
@@ -140,7 +154,7 @@ def run_row(results: RunResults) -> dict[str, Any]:
         "max_episode_steps": (m.get("env") or {}).get("max_episode_steps"), "final_step": results.final_step,
         "n_episodes": results.n_episodes, "n_unfinished": results.n_unfinished,
         **{k: results.final.get(k) for k in EVAL_METRICS},
-        "success_auc": _auc(results), "sharpness": results.sharpness,
+        "success_auc": _auc(results), "sharpness": results.sharpness, "wall_s": _wall_s(m),
         "code_version": code_version(m), "git_sha": git.get("sha"), "git_dirty": git.get("dirty"),
         "tolman_version": (m.get("versions") or {}).get("tolman"),
     }

@@ -302,3 +302,17 @@ def test_curve_axes_label_steps_in_k_and_m() -> None:
 
     assert [_steps_label(v) for v in (0, 500, 20_000, 150_000, 2_500_000, 10_000_000)] == [
         "0", "500", "20k", "150k", "2.5M", "10M"]
+
+
+def test_wall_time_sums_the_sessions_and_is_empty_when_one_end_is_unknown() -> None:
+    from tolman.agents.leaderboard import _wall_s
+
+    two = {"sessions": [{"started_at": "2026-12-16T08:00:00+00:00", "updated_at": "2026-12-16T08:05:00+00:00"},
+                        {"started_at": "2026-12-16T09:00:00+00:00", "updated_at": "2026-12-16T09:01:30+00:00"}]}
+    assert _wall_s(two) == 390.0  # the hour between the sessions is not counted
+    # One session written before sessions kept updated_at: the run's own updated_at ends it.
+    old = {"updated_at": "2026-12-16T08:10:00+00:00", "sessions": [{"started_at": "2026-12-16T08:00:00+00:00"}]}
+    assert _wall_s(old) == 600.0
+    # An earlier session of that era has no recorded end: unknown, not guessed.
+    assert _wall_s({**old, "sessions": [{"started_at": "2026-12-16T07:00:00+00:00"}, *old["sessions"]]}) is None
+    assert _wall_s({"sessions": []}) is None
