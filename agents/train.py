@@ -350,8 +350,10 @@ def _callbacks(run: _Run, recipe: Recipe, point: ResumePoint, extra: Sequence[Ba
         hooks.append(RNDCallback(run.rnd))
     hooks.append(EveryStepsCallback(checkpoint_every, run.checkpoint))
     if eval_every > 0:
-        fresh_eval = not run.evaluator.has_step(point.start)
-        hooks.append(EveryStepsCallback(max(eval_every, 1), run.evaluate, at_start=fresh_eval))
+        # The untrained policy is evaluated once, at step 0; a resume continues on the eval_every grid rather than
+        # evaluating at its checkpoint step (off the grid, and up to 60k env steps in the mazes per resume).
+        at_zero = point.start == 0 and not run.evaluator.has_step(0)
+        hooks.append(EveryStepsCallback(max(eval_every, 1), run.evaluate, at_start=at_zero))
     hooks.append(run.progress_cb)
     hooks.extend(extra)
     return hooks

@@ -302,6 +302,8 @@ def test_sigterm_resume_keeps_schedule_position(tmp_path: Path, fake_recipe: str
     rows = (out / "eval.csv").read_text().splitlines()
     assert rows[0] == ",".join(EVAL_COLUMNS)
     assert [int(r.split(",")[0]) for r in rows[1:]] == sorted(int(r.split(",")[0]) for r in rows[1:])
+    # The resume continued on the eval grid: no evaluation at the stop step, just 0, 1024 and the final one.
+    assert sorted({int(r.split(",")[0]) for r in rows[1:]}) == [0, 1024, second.num_timesteps]
 
     # A complete run is not re-run.
     again = train(TrainConfig(**base, resume=True))
