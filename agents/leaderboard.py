@@ -168,17 +168,18 @@ def _curve_rows(results: RunResults, row: Mapping[str, Any]) -> list[dict[str, A
             for i, step in enumerate(results.curve.steps)]
 
 
-def collect(paths: Sequence[Path]) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
-    """``(runs.csv rows, curves.csv rows)`` of every RUN_DIR under ``paths``.
+def collect(paths: Sequence[Path], goal: str | None = None) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
+    """``(runs.csv rows, curves.csv rows)`` of every RUN_DIR under ``paths``, each judged on the goal group
+    ``goal`` (default: the held-out goal where eval.csv has one, else every episode).
 
-    :raises ValueError: a path that does not exist, or no RUN_DIR under them.
+    :raises ValueError: a path that does not exist, no RUN_DIR under them, or a run without ``goal``.
     """
     run_dirs = find_run_dirs(paths)
     if not run_dirs:
         raise ValueError(f"no RUN_DIRs (folders with manifest.json) under {', '.join(map(str, paths))}")
     runs, curves = [], []
     for run_dir in run_dirs:
-        results = read_run(run_dir)
+        results = read_run(run_dir, goal)
         row = run_row(results)
         runs.append(row)
         curves.extend(_curve_rows(results, row))

@@ -36,12 +36,14 @@ def run_leaderboard(args: argparse.Namespace) -> int:
     if tables:
         if len(sources) != 1:
             raise ValueError("sources: give either RUN_DIRs / sweep folders or one runs.csv, not both")
+        if args.goal is not None:
+            raise ValueError("--goal picks the goal group while reading RUN_DIRs; a runs.csv already holds one")
         runs_csv = tables[0]
         if not runs_csv.is_file():
             raise ValueError(f"sources: {runs_csv} does not exist")
         curves_csv = runs_csv.with_name("curves.csv")
     else:
-        run_rows, curve_rows = collect(sources)
+        run_rows, curve_rows = collect(sources, args.goal)
         runs_csv = args.runs_csv or out.with_name("runs.csv")
         curves_csv = runs_csv.with_name("curves.csv")
         atomic_write_csv(runs_csv, run_rows, RUN_COLUMNS)
@@ -107,6 +109,10 @@ def add_leaderboard_parser(subparsers: Any) -> argparse.ArgumentParser:
     parser.add_argument("--plots", type=Path, help="folder for learning-curve and performance-profile PNGs")
     parser.add_argument("--runs-csv", type=Path, help="where runs.csv goes (default: next to OUTPUT); curves.csv "
                                                       "goes next to it")
+    parser.add_argument("--goal", metavar="GROUP",
+                        help="the eval.csv goal group each run is judged on: held_out, all, train or a goal index "
+                             "(default: held_out where a run has it, else all; the paper's cross-maze figure "
+                             "evaluates all three goals)")
     parser.add_argument("--pool-budgets", action="store_true", help="pool runs of different budgets (steps)")
     parser.add_argument("--pool-versions", action="store_true", help="pool runs of different code versions")
     parser.add_argument("--reps", type=int, help="bootstrap replications (default: 2000)")

@@ -98,14 +98,22 @@ def _sharpness(run_dir: Path) -> float | None:
     return to_float(last.get("sharpness"))
 
 
-def read_run(run_dir: Path) -> RunResults:
-    """Read ``run_dir``; :raises ValueError: it has no readable ``manifest.json``."""
+def read_run(run_dir: Path, goal: str | None = None) -> RunResults:
+    """Read ``run_dir``, judging it on the goal group ``goal`` (default :func:`primary_goal`).
+
+    :raises ValueError: it has no readable ``manifest.json``, or its ``eval.csv`` has evaluations but none of
+        ``goal`` (so a run is never silently judged on another group, nor dropped).
+    """
     run_dir = Path(run_dir)
     manifest = read_manifest(run_dir / "manifest.json")
     if manifest is None:
         raise ValueError(f"{run_dir} has no manifest.json (not a tolman RUN_DIR)")
     rows = [r for r in read_csv(run_dir / "eval.csv") if to_float(r.get("step")) is not None]
-    goal = primary_goal(rows)
+    if goal is None:
+        goal = primary_goal(rows)
+    elif rows and not any(r.get("goal") == goal for r in rows):
+        have = ", ".join(sorted({str(r.get("goal")) for r in rows}))
+        raise ValueError(f"goal: {run_dir}/eval.csv has no goal group {goal!r} (it has {have})")
     mine = sorted((r for r in rows if r.get("goal") == goal), key=lambda r: float(r["step"]))
     last = mine[-1] if mine else {}
     curve = EvalCurve(tuple(int(float(r["step"])) for r in mine),

@@ -316,3 +316,21 @@ def test_wall_time_sums_the_sessions_and_is_empty_when_one_end_is_unknown() -> N
     # An earlier session of that era has no recorded end: unknown, not guessed.
     assert _wall_s({**old, "sessions": [{"started_at": "2026-12-16T07:00:00+00:00"}, *old["sessions"]]}) is None
     assert _wall_s({"sessions": []}) is None
+
+
+def test_goal_option_judges_runs_on_another_goal_group(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    fake_run(tmp_path / "runs", "sparse", 0, [0.0, 0.3])
+    fake_run(tmp_path / "runs", "sparse", 1, [0.0, 0.6])
+    out = tmp_path / "all" / "lb.csv"
+    assert cli_main(["leaderboard", str(tmp_path / "runs"), "-o", str(out), "--reps", "200", "--goal", "all"]) == 0
+    runs = read_csv(out.with_name("runs.csv"))
+    assert {r["split"] for r in runs} == {"eval/all"}
+    assert sorted(float(r["success_rate"]) for r in runs) == pytest.approx([2.3 / 3, 2.6 / 3])
+    capsys.readouterr()
+    # A goal group a run does not have is one line and exit 2, never a run judged on another group or dropped.
+    assert cli_main(["leaderboard", str(tmp_path / "runs"), "-o", str(tmp_path / "x.csv"), "--goal", "7"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("tolman: error: goal: ") and "'7'" in err and "held_out" in err and "\n" not in err
+    assert cli_main(["leaderboard", str(out.with_name("runs.csv")), "-o", str(tmp_path / "y.csv"), "--goal",
+                     "all"]) == 2
+    assert "--goal" in capsys.readouterr().err and not (tmp_path / "y.csv").exists()
