@@ -11,12 +11,13 @@ A **preset** is a YAML file in ``agents/presets/`` (``smoke``, ``laptop``, ``pap
     cpus_per_trial: 1                      # default for --cpus-per-trial
     env_kwargs: {obs_width: 24}            # every trial's env kwargs; not part of the trial name
     train: {eval_every: 1024}              # TrainConfig fields for every trial (see TRAIN_OPTIONS)
+    probes: [sharpness]                    # probes run on each trial's final checkpoint (sweep_probes.py)
     grid:                                  # groups, each its own envs x schedules x seeds
       - envs: [Tolman/RoomSeen-v0, {id: Tolman/CrossMaze-v0, kwargs: {held_out_goal: 2}}]
         schedules: [sparse, dense, s2d-c1] # or "all"
         seeds: 0-4                         # or [0, 1, 2], "0,1,2", "0-2,7"
         steps: 150k
-        recipe / env_kwargs / train: ...   # per-group overrides (dicts are merged over the top level)
+        recipe / env_kwargs / train / probes: ...   # per-group overrides (dicts merged over the top level)
 
 Trials are ordered seed-major (every trial of seed 0, then seed 1, ...), so a sweep stopped half-way has every
 schedule at a few seeds rather than a few schedules at every seed.
@@ -33,6 +34,7 @@ from typing import Any
 
 import yaml
 
+from tolman.agents.sweep_probes import parse_probes
 from tolman.schedules import BUILTIN_SCHEDULES, parse_steps
 
 __all__ = ["PRESETS", "TRAIN_OPTIONS", "Group", "Preset", "Trial", "env_label", "expand", "load_preset", "override",
@@ -48,8 +50,8 @@ TRAIN_OPTIONS: dict[str, type | tuple[type, ...]] = {
 }
 _STEP_OPTIONS = ("eval_every", "checkpoint_every")  # accept "10k" like --steps
 
-_TOP_KEYS = {"description", "wall_time", "recipe", "cpus_per_trial", "env_kwargs", "train", "grid", "steps"}
-_GROUP_KEYS = {"envs", "schedules", "seeds", "steps", "recipe", "env_kwargs", "train"}
+_TOP_KEYS = {"description", "wall_time", "recipe", "cpus_per_trial", "env_kwargs", "train", "grid", "steps", "probes"}
+_GROUP_KEYS = {"envs", "schedules", "seeds", "steps", "recipe", "env_kwargs", "train", "probes"}
 # Characters kept in a RUN_DIR name; anything else (">" of multi-stage schedules, spaces, "/") becomes "_" or "-".
 _UNSAFE = re.compile(r"[^A-Za-z0-9._=,@+-]")
 
@@ -87,6 +89,8 @@ class Trial:
     :ivar common_env_kwargs: env kwargs every trial of the sweep shares (e.g. a small frame); recorded in the
         manifest like any kwarg, left out of the name.
     :ivar train_options: further :class:`~tolman.agents.train.TrainConfig` fields (:data:`TRAIN_OPTIONS`).
+    :ivar probes: probes run on the final checkpoint (:mod:`tolman.agents.sweep_probes`); not part of the run's
+        identity, so adding one to a finished grid probes its trials without training them again.
     """
 
     env_id: str
@@ -97,6 +101,7 @@ class Trial:
     recipe: str = "default"
     common_env_kwargs: dict[str, Any] = field(default_factory=dict)
     train_options: dict[str, Any] = field(default_factory=dict)
+    probes: tuple[str, ...] = ()
 
     @property
     def name(self) -> str:
@@ -120,13 +125,14 @@ class Trial:
     def to_dict(self) -> dict[str, Any]:
         return {"name": self.name, "env_id": self.env_id, "env_kwargs": dict(self.env_kwargs),
                 "schedule": self.schedule, "seed": self.seed, "steps": self.steps, "recipe": self.recipe,
-                "common_env_kwargs": dict(self.common_env_kwargs), "train_options": dict(self.train_options)}
+                "common_env_kwargs": dict(self.common_env_kwargs), "train_options": dict(self.train_options),
+                "probes": list(self.probes)}
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> Trial:
         return cls(str(data["env_id"]), dict(data["env_kwargs"]), str(data["schedule"]), int(data["seed"]),
                    int(data["steps"]), str(data.get("recipe", "default")), dict(data.get("common_env_kwargs", {})),
-                   dict(data.get("train_options", {})))
+                   dict(data.get("train_options", {})), tuple(data.get("probes", ())))
 
 
 # ------------------------------------------------------------------------------------------------ axis parsing
@@ -265,6 +271,7 @@ class Group:
     recipe: str = "default"
     env_kwargs: dict[str, Any] = field(default_factory=dict)
     train: dict[str, Any] = field(default_factory=dict)
+    probes: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -337,6 +344,7 @@ def load_preset(name_or_path: str) -> Preset:
     top_kwargs = _mapping(data.get("env_kwargs"), f"{where}: env_kwargs")
     top_train = _train_options(data.get("train"), where)
     top_recipe = data.get("recipe", "default")
+    top_probes = parse_probes(data.get("probes"), f"{where}: probes")
     groups = []
     for i, raw in enumerate(data["grid"]):
         gwhere = f"{where} grid[{i}]"
@@ -357,6 +365,7 @@ def load_preset(name_or_path: str) -> Preset:
             recipe=_resolve_recipe(raw.get("recipe", top_recipe), path, gwhere),
             env_kwargs={**top_kwargs, **_mapping(raw.get("env_kwargs"), f"{gwhere}: env_kwargs")},
             train={**top_train, **_train_options(raw.get("train"), gwhere)},
+            probes=parse_probes(raw["probes"], f"{gwhere}: probes") if "probes" in raw else top_probes,
         ))
     cpus = data.get("cpus_per_trial", 1)
     if isinstance(cpus, bool) or not isinstance(cpus, int) or cpus < 1:
@@ -374,6 +383,7 @@ def override(
     steps: int | None = None,
     recipe: str | None = None,
     env_kwargs: Mapping[str, Any] | None = None,
+    probes: Sequence[str] | None = None,
 ) -> tuple[Group, ...]:
     """Command-line overrides of a preset's groups.
 
@@ -404,6 +414,7 @@ def override(
             steps=steps if steps is not None else g.steps,
             recipe=recipe if recipe is not None else g.recipe,
             env_kwargs={**g.env_kwargs, **(env_kwargs or {})},
+            probes=tuple(probes) if probes is not None else g.probes,
         ))
     return tuple(out)
 
@@ -421,7 +432,7 @@ def expand(groups: Iterable[Group]) -> list[Trial]:
             for ei, (env_id, kwargs) in enumerate(group.envs):
                 for ci, schedule in enumerate(group.schedules):
                     trial = Trial(env_id, dict(kwargs), schedule, seed, group.steps, group.recipe,
-                                  dict(group.env_kwargs), dict(group.train))
+                                  dict(group.env_kwargs), dict(group.train), group.probes)
                     indexed.append(((si, gi, ei, ci), trial))
     trials: dict[str, Trial] = {}
     for _, trial in sorted(indexed, key=lambda item: item[0]):

@@ -22,6 +22,7 @@ from tolman.agents.sweep import (
     parse_seeds,
     validate,
 )
+from tolman.agents.sweep_probes import SWEEP_PROBES, parse_probes
 from tolman.agents.sweep_runner import BUSY_POLICIES, format_duration, plan, run_sweep
 from tolman.schedules import parse_steps
 
@@ -52,15 +53,16 @@ def build_trials(args: argparse.Namespace) -> tuple[list[Trial], Preset | None]:
     envs = parse_env_list(args.envs) if args.envs else None
     schedules = parse_schedules(args.schedules) if args.schedules else None
     seeds = parse_seeds(args.seeds) if args.seeds else None
+    probes = None if args.probes is None else parse_probes(args.probes)
     preset = load_preset(args.preset) if args.preset else None
     if preset is not None:
         groups = override(preset.groups, envs=envs, schedules=schedules, seeds=seeds, steps=steps,
-                          recipe=args.recipe, env_kwargs=_env_kwargs(args.env_kwargs))
+                          recipe=args.recipe, env_kwargs=_env_kwargs(args.env_kwargs), probes=probes)
     else:
         if envs is None or steps is None:
             raise ValueError(f"without --preset ({', '.join(PRESETS)}), --envs and --steps are required")
         groups = (Group(tuple(envs), schedules or parse_schedules("all"), seeds or (0,), steps,
-                        args.recipe or "default", _env_kwargs(args.env_kwargs) or {}),)
+                        args.recipe or "default", _env_kwargs(args.env_kwargs) or {}, probes=probes or ()),)
     trials = expand(groups)
     validate(trials)
     return trials, preset
@@ -68,17 +70,19 @@ def build_trials(args: argparse.Namespace) -> tuple[list[Trial], Preset | None]:
 
 def _print_plan(trials: list[Trial], out: Path, preset: Preset | None, dry_run: bool) -> None:
     planned = plan(trials, out)
-    counts = {s: sum(p.state == s for p in planned) for s in ("complete", "resume", "new")}
-    left = sum(p.trial.steps - (p.trial.steps if p.state == "complete" else p.step) for p in planned)
+    counts = {s: sum(p.state == s for p in planned) for s in ("complete", "probe", "resume", "new")}
+    left = sum(p.trial.steps - p.step for p in planned if p.state in ("resume", "new"))
     head = f"preset {preset.name}: " if preset else ""
-    print(f"{head}{len(planned)} trials in {out}: {counts['complete']} complete, {counts['resume']} to resume, "
-          f"{counts['new']} new; {left:,} env steps to go")
+    to_probe = f"{counts['probe']} to probe, " if counts["probe"] else ""
+    print(f"{head}{len(planned)} trials in {out}: {counts['complete']} complete, {to_probe}{counts['resume']} to "
+          f"resume, {counts['new']} new; {left:,} env steps to go")
     if preset is not None and preset.wall_time:
         print(f"expected wall time of the whole preset: {preset.wall_time}")
     if dry_run:
         for p in planned:
             where = f" at step {p.step:,}" if p.state == "resume" else ""
-            print(f"  {p.state:>8}{where}  {p.trial.name}  ({p.trial.steps:,} steps, recipe {p.trial.recipe})")
+            probes = f", probes {','.join(p.trial.probes)}" if p.trial.probes else ""
+            print(f"  {p.state:>8}{where}  {p.trial.name}  ({p.trial.steps:,} steps, recipe {p.trial.recipe}{probes})")
 
 
 def run_sweep_command(args: argparse.Namespace) -> int:
@@ -125,6 +129,8 @@ def add_sweep_parser(subparsers: Any) -> argparse.ArgumentParser:
     parser.add_argument("--steps", help="budget per trial in env steps: 100000, 150k, 1M (overrides the preset's)")
     parser.add_argument("--recipe", help="default, paper or a YAML path (overrides the preset's)")
     parser.add_argument("--env-kwargs", help="JSON env kwargs for every trial, merged over the preset's")
+    parser.add_argument("--probes", help="probes run on each trial's final checkpoint, e.g. sharpness (overrides the "
+                                         f"preset's; '' for none; known: {', '.join(SWEEP_PROBES)})")
     parser.add_argument("--executor", choices=EXECUTORS, default="local", help="default: local")
     parser.add_argument("--address", help="Ray cluster address for --executor ray (default: a local Ray instance)")
     parser.add_argument("--workers", type=int, help="trials at once (default: CPUs / --cpus-per-trial)")

@@ -27,6 +27,7 @@ from tolman.agents.stop_signals import stop_on_signals
 from tolman.agents.sweep import Trial
 from tolman.agents.sweep_claims import claim_dir, holder, sweep_dir
 from tolman.agents.sweep_export import export_run
+from tolman.agents.sweep_probes import missing_probes
 
 __all__ = ["BUSY_POLICIES", "PlannedTrial", "SweepReport", "format_duration", "plan", "run_sweep"]
 
@@ -51,8 +52,9 @@ def format_duration(seconds: float | None) -> str:
 
 @dataclass(frozen=True)
 class PlannedTrial:
-    """A trial and what its RUN_DIR holds: ``state`` is ``new``, ``resume`` or ``complete``; ``step`` the run's
-    ``num_timesteps`` so far."""
+    """A trial and what its RUN_DIR holds: ``state`` is ``new``, ``resume``, ``probe`` (trained, but a probe of
+    :attr:`Trial.probes` has not run on its final checkpoint) or ``complete``; ``step`` the run's ``num_timesteps``
+    so far."""
 
     trial: Trial
     state: str
@@ -75,6 +77,12 @@ def _conflict(trial: Trial, manifest: dict[str, Any]) -> str | None:
     return None
 
 
+def _state(trial: Trial, out: Path, manifest: dict[str, Any]) -> str:
+    if manifest.get("status") != "complete":
+        return "resume"
+    return "probe" if missing_probes(out / trial.name, trial.probes, manifest) else "complete"
+
+
 def plan(trials: Sequence[Trial], out: Path) -> list[PlannedTrial]:
     """What each trial's RUN_DIR holds.
 
@@ -91,7 +99,7 @@ def plan(trials: Sequence[Trial], out: Path) -> list[PlannedTrial]:
         if problem:
             conflicts.append(f"{Path(out) / trial.name} holds a run with {problem}")
             continue
-        state = "complete" if manifest.get("status") == "complete" else "resume"
+        state = _state(trial, Path(out), manifest)
         planned.append(PlannedTrial(trial, state, int(manifest.get("num_timesteps") or 0)))
     if conflicts:
         more = f" (and {len(conflicts) - 1} more)" if len(conflicts) > 1 else ""
@@ -121,8 +129,9 @@ def _summary(outcome: Outcome, out: Path) -> str:
     if outcome.status == "complete":
         rate = record.get("steps_per_s")
         speed = f" ({rate:.0f} steps/s)" if isinstance(rate, int | float) else ""
+        probed = f"; probed: {', '.join(record['probes'])}" if record.get("probes") else ""
         return (f"done    {trial.name}: {record.get('num_timesteps', trial.steps)} steps, "
-                f"{format_duration(outcome.wall_s)}{speed}; {_eval_summary(out / trial.name)}")
+                f"{format_duration(outcome.wall_s)}{speed}; {_eval_summary(out / trial.name)}{probed}")
     if outcome.status == "interrupted":
         return f"stopped {trial.name} after {format_duration(outcome.wall_s)}: checkpointed, runs on when resumed"
     return (f"FAILED  {trial.name} after {format_duration(outcome.wall_s)} (exit {outcome.rc}): {outcome.error}; "
@@ -153,7 +162,7 @@ class _Eta:
 
     def __init__(self, planned: Sequence[PlannedTrial]) -> None:
         self.steps = {p.trial.name: p.trial.steps for p in planned}
-        self.now = {p.trial.name: (p.trial.steps if p.state == "complete" else p.step) for p in planned}
+        self.now = {p.trial.name: (p.trial.steps if p.state in ("complete", "probe") else p.step) for p in planned}
         self.start_total = sum(self.now.values())
         self.t0 = time.monotonic()
         self._last_read = 0.0
@@ -198,7 +207,7 @@ def _completed_elsewhere(trial: Trial, out: Path) -> bool:
         manifest = read_manifest(out / trial.name / "manifest.json")
     except ValueError:
         return False
-    return manifest is not None and manifest.get("status") == "complete"
+    return manifest is not None and _state(trial, out, manifest) == "complete"
 
 
 def run_sweep(

@@ -11,7 +11,8 @@ memory outlives its trial). The process
 2. claims the trial (:func:`~tolman.agents.sweep_claims.claim_trial`) and its cores
    (:func:`~tolman.agents.sweep_claims.claim_cpus`), pinning itself to them;
 3. trains with ``resume=True`` (a complete run is not re-run, a running, interrupted or failed one continues from
-   its newest valid checkpoint), envs in-process when it has one core, in worker processes otherwise;
+   its newest valid checkpoint), envs in-process when it has one core, in worker processes otherwise; then runs
+   the trial's probes that have not run on the final checkpoint (:mod:`tolman.agents.sweep_probes`);
 4. writes ``OUT/.sweep/results/NAME.json`` (status, steps, time inside ``train()``, cores) and exits with
    :data:`EXIT_BUSY` when another process holds the trial, 0 when the run is complete, else non-zero.
 """
@@ -75,6 +76,7 @@ def run_trial(trial: Trial, out: Path, cpus: int) -> dict[str, Any]:
     try:
         with claim_trial(out, trial.name), claim_cpus(cpus) as cores:
             record["cpus"] = cores
+            from tolman.agents.sweep_probes import missing_probes, run_probes
             from tolman.agents.train import TrainConfig, train  # after the claims: a busy trial costs no imports
 
             config = TrainConfig(**trial.train_kwargs(), out=Path(out) / trial.name, resume=True,
@@ -84,6 +86,11 @@ def run_trial(trial: Trial, out: Path, cpus: int) -> dict[str, Any]:
                 result = train(config)
             finally:
                 record["train_s"] = round(time.perf_counter() - t0, 3)
+            if result.status == "complete" and trial.probes:
+                p0 = time.perf_counter()
+                missing = missing_probes(config.out, trial.probes, result.manifest)
+                run_probes(config.out, missing)  # raises: the trial fails, and the next sweep probes it again
+                record.update(probes=missing, probe_s=round(time.perf_counter() - p0, 3))
             record.update(status=result.status, num_timesteps=result.num_timesteps,
                           steps_per_s=result.steps_per_s, interrupted_by=result.manifest.get("interrupted_by"))
     except RunDirLocked as exc:

@@ -186,6 +186,8 @@ def test_overrides_filter_envs_and_replace_axes() -> None:
     ("grid: [{envs: [Tolman/RoomSeen-v0], schedules: [sparse], seeds: 0, steps: 10, train: {lr: 1}}]",
      "train.lr is not a sweep option"),
     ("grid: [{envs: [Tolman/RoomSeen-v0], schedules: [sparse], seeds: 0, steps: -5}]", "steps must be > 0"),
+    ("grid: [{envs: [Tolman/RoomSeen-v0], schedules: [sparse], seeds: 0, steps: 10, probes: [heatmap]}]",
+     "probes: 'heatmap' is not a probe a sweep can run"),
 ])
 def test_bad_presets_name_the_problem(tmp_path: Path, text: str, needle: str) -> None:
     path = tmp_path / "p.yaml"
@@ -458,6 +460,7 @@ def test_cli_dry_run_lists_the_plan(capsys: pytest.CaptureFixture[str], tmp_path
     (["--preset", "smoke", "--schedules", "s2d-c7"], "s2d-c7"),
     (["--preset", "smoke", "--workers", "999"], "--workers"),
     (["--preset", "smoke", "--env-kwargs", "[1]"], "--env-kwargs"),
+    (["--preset", "smoke", "--probes", "landscape"], "--probes"),
 ])
 def test_bad_sweep_input_is_one_line_exit_2(argv: list[str], needle: str, tmp_path: Path,
                                             capsys: pytest.CaptureFixture[str]) -> None:
@@ -505,3 +508,51 @@ def test_a_trial_waited_for_and_completed_elsewhere_is_not_run_again(tmp_path: P
     assert lines[0].startswith(f"waiting {trial.name}: held by PID")
     assert lines[-1] == f"skipped {trial.name}: completed by the process it waited for"
     assert len(manifest(out / trial.name)["sessions"]) == 1  # trained once, by its holder
+
+
+def test_probes_run_on_the_final_checkpoint_and_a_finished_grid_is_probed_without_training(
+        tmp_path: Path, fake_dir: Path) -> None:
+    import csv
+    from dataclasses import replace
+
+    out, export, lines = tmp_path / "sweep", tmp_path / "results", []
+    trials = fake_trials(fake_dir, "sparse", "0", 320)
+    assert run_sweep(trials, out, LocalExecutor(out, 1, workers=1), progress=False, echo=lines.append,
+                     export=export).ok
+    run_dir = out / trials[0].name
+    assert not (run_dir / "probes").exists()
+    # The same grid with a probe: the complete run is probed, not trained again.
+    probed = [replace(t, probes=("sharpness",)) for t in trials]
+    assert [p.state for p in plan(probed, out)] == ["probe"]
+    sessions = manifest(run_dir)["sessions"]
+    report = run_sweep(probed, out, LocalExecutor(out, 1, workers=1), progress=False, echo=lines.append,
+                       export=export)
+    assert report.ok and report.already_complete == 0 and "; probed: sharpness  [" in lines[-1], lines
+    assert manifest(run_dir)["sessions"] == sessions
+    with (run_dir / "probes" / "sharpness.csv").open() as f:
+        rows = list(csv.DictReader(f))
+    final = int(manifest(run_dir)["checkpoints"][-1].removeprefix("step_").removesuffix(".zip"))
+    assert [int(r["step"]) for r in rows] == [final] and float(rows[0]["sharpness"]) >= 0
+    assert (export / trials[0].name / "probes" / "sharpness.csv").read_bytes() == (
+        run_dir / "probes" / "sharpness.csv").read_bytes()
+    assert [p.state for p in plan(probed, out)] == ["complete"]
+    again = run_sweep(probed, out, LocalExecutor(out, 1, workers=1), progress=False, echo=lines.append)
+    assert again.ok and not again.outcomes  # probed: nothing to do
+    # The leaderboard reads the exported sharpness.
+    assert cli_main(["leaderboard", str(export), "-o", str(tmp_path / "lb" / "board.csv"), "--reps", "200"]) == 0
+    with (tmp_path / "lb" / "runs.csv").open() as f:
+        assert float(next(csv.DictReader(f))["sharpness"]) == pytest.approx(float(rows[0]["sharpness"]))
+
+
+def test_preset_and_flag_probes_reach_the_trials(tmp_path: Path) -> None:
+    path = tmp_path / "p.yaml"
+    path.write_text("probes: [sharpness]\ngrid:\n  - {envs: [Tolman/RoomSeen-v0], schedules: [sparse], seeds: 0, "
+                    "steps: 10}\n  - {envs: [Tolman/RoomUnseen-v0], schedules: [sparse], seeds: 0, steps: 10, "
+                    "probes: []}\n")
+    groups = load_preset(str(path)).groups
+    assert [g.probes for g in groups] == [("sharpness",), ()]
+    assert [t.probes for t in expand(groups)] == [("sharpness",), ()]
+    assert [t.probes for t in expand(override(groups, probes=("actions", "sharpness")))] == [
+        ("actions", "sharpness")] * 2
+    trial = expand(groups)[0]
+    assert Trial.from_dict(json.loads(json.dumps(trial.to_dict()))) == trial

@@ -12,6 +12,7 @@ description: "RoomSeen (eval RoomUnseen) x 9 schedules x 5 seeds at 150k; CrossM
 wall_time: "about 7.6 hours on 2 CPU cores (estimated from the tuning runs' per-trial wall times; the measured figure is in results/README.md)"
 recipe: default
 cpus_per_trial: 1
+probes: [sharpness]                      # SAM sharpness of the final checkpoint, about 20 s per trial
 grid:
   - envs: [Tolman/RoomSeen-v0]
     schedules: [sparse, dense, s2d-c1, s2d-c2, s2d-c3, d2s-c1, d2s-c2, d2s-c3, rnd]

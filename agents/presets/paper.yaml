@@ -10,6 +10,7 @@ wall_time: "not measured: about 2.2e9 env steps; at bench train's 52 steps/s per
 recipe: paper
 cpus_per_trial: 8
 train: {n_envs: 8}
+probes: [sharpness]                      # the paper's table pairs success with end-of-training SAM sharpness
 grid:
   - envs:
       - {id: Tolman/CrossMaze-v0, kwargs: {held_out_goal: 0}}
