@@ -72,8 +72,10 @@ def markdown(board_rows: Sequence[Mapping[str, Any]], poi_rows: Sequence[Mapping
     """Per (env, kwargs, split, recipe): one table of IQM [95 % CI] per schedule and metric, then the probability
     of improvement of each S2D variant over each other schedule."""
     lines = ["# Leaderboard", "", "IQM over complete runs with its 95 % stratified-bootstrap CI (rliable); *n* is the "
-             "number of complete runs, *+k* incomplete runs left out. Success is the final held-out evaluation's; "
-             "`success_auc` is the mean held-out success over training; lengths are in steps (lower is better).", ""]
+             "number of complete runs, *+k* incomplete runs left out. Metrics are the final evaluation's on the split "
+             "and goal group of each section's title (the held-out goal where an env has one, unless `--goal` picks "
+             "another); `success_auc` is the mean success over training; lengths are in steps (lower is better).",
+             ""]
     if note:
         lines += [note, ""]
     poi_by = _sections(poi_rows)
