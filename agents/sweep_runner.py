@@ -164,8 +164,12 @@ class _Eta:
         self.steps = {p.trial.name: p.trial.steps for p in planned}
         self.now = {p.trial.name: (p.trial.steps if p.state in ("complete", "probe") else p.step) for p in planned}
         self.start_total = sum(self.now.values())
-        self.t0 = time.monotonic()
+        self.t0: float | None = None  # set when the first trial that trains starts (probing makes no steps)
         self._last_read = 0.0
+
+    def start_clock(self) -> None:
+        if self.t0 is None:
+            self.t0 = time.monotonic()
 
     def refresh(self, running: Sequence[Trial], out: Path, force: bool = False) -> None:
         if not force and time.monotonic() - self._last_read < _ETA_REFRESH_S:
@@ -188,9 +192,9 @@ class _Eta:
     def seconds_left(self) -> float | None:
         done = sum(self.now.values()) - self.start_total
         left = sum(max(0, self.steps[n] - self.now[n]) for n in self.steps)
-        elapsed = time.monotonic() - self.t0
         if left == 0:
             return 0.0
+        elapsed = 0.0 if self.t0 is None else time.monotonic() - self.t0
         if done <= 0 or elapsed <= 0:
             return None
         return left / (done / elapsed)
@@ -243,6 +247,7 @@ def run_sweep(
         "written_at": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
     })
     queue = [p.trial for p in planned if p.state != "complete"]
+    to_probe = {p.trial.name for p in planned if p.state == "probe"}
     if export is not None:
         for p in planned:
             if p.state == "complete":
@@ -309,6 +314,8 @@ def run_sweep(
                         completed(trial.name)
                         say(f"skipped {trial.name}: completed by the process it waited for")
                         continue
+                    if trial.name not in to_probe:
+                        eta.start_clock()
                     executor.submit(trial)
                 for outcome in executor.wait(timeout=1.0 if executor.running() else 0.0):
                     handle(outcome)

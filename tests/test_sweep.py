@@ -556,3 +556,18 @@ def test_preset_and_flag_probes_reach_the_trials(tmp_path: Path) -> None:
         ("actions", "sharpness")] * 2
     trial = expand(groups)[0]
     assert Trial.from_dict(json.loads(json.dumps(trial.to_dict()))) == trial
+
+
+def test_eta_counts_time_from_the_first_training_trial_not_the_probing() -> None:
+    from tolman.agents.sweep_runner import PlannedTrial, _Eta
+
+    probed, new = (Trial("Tolman/RoomSeen-v0", {}, s, 0, 320) for s in ("sparse", "dense"))
+    eta = _Eta([PlannedTrial(probed, "probe", 320), PlannedTrial(new, "new", 0)])
+    assert eta.seconds_left() is None  # nothing trained yet
+    eta.now[new.name] = 100
+    assert eta.seconds_left() is None  # no training clock: probing alone says nothing about the rate
+    eta.start_clock()
+    eta.t0 -= 10.0  # 100 steps in the 10 s since training began
+    assert eta.seconds_left() == pytest.approx(22.0, rel=0.05)
+    eta.finish(new.name)
+    assert eta.seconds_left() == 0.0
