@@ -27,8 +27,9 @@ _TABLE_METRICS = ("success_rate", "success_tight", "success_auc", "episode_lengt
 #: the tight limit where eval.csv has it (within 20,000 steps success saturates in the mazes), and episode length.
 _POI_METRICS = ("success_tight", "episode_length")
 #: Learning-curve panels: the metric and its y-axis label.
-_CURVE_PANELS = (("success_rate", "held-out success (full limit)"), ("success_tight", "held-out success (tight limit)"),
-                 ("episode_length", "held-out episode length"))
+# The split and goal group (held-out by default, another with --goal) are in each figure's title.
+_CURVE_PANELS = (("success_rate", "success (full limit)"), ("success_tight", "success (tight limit)"),
+                 ("episode_length", "episode length"))
 
 
 def _kwargs_text(kwargs: str) -> str:
@@ -248,7 +249,8 @@ def plot_curves(curve_rows: Sequence[Mapping[str, Any]], out_dir: Path, *, reps:
 def plot_profiles(run_rows: Sequence[Mapping[str, Any]], out_dir: Path, *, reps: int = DEFAULT_REPS,
                   seed: int = 0) -> list[Path]:
     """One PNG per (env, kwargs, split, recipe): rliable performance profiles (fraction of runs whose final
-    held-out success exceeds τ) with 95 % CIs, one panel per success metric (all estimated in one bootstrap)."""
+    success on the section's split and goal group exceeds τ) with 95 % CIs, one panel per success metric (all
+    estimated in one bootstrap)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -280,7 +282,7 @@ def plot_profiles(run_rows: Sequence[Mapping[str, Any]], out_dir: Path, *, reps:
             plot_utils.plot_performance_profiles(
                 {names[s]: profiles[labels[(key, metric, s)]] for s in schedules}, taus,
                 performance_profile_cis={names[s]: cis[labels[(key, metric, s)]] for s in schedules}, ax=ax,
-                colors={names[s]: colors[s] for s in schedules}, xlabel=f"final held-out {metric} (τ)",
+                colors={names[s]: colors[s] for s in schedules}, xlabel=f"final {metric} (τ)",
                 ylabel="fraction of runs > τ", labelsize="medium", ticklabelsize="small", legend=False)
         axes[0][0].legend(fontsize=7, loc="best")
         fig.suptitle(f"{section_title(*key)}: performance profiles, 95 % CI", fontsize=9)

@@ -258,7 +258,11 @@ def run_sweep(
     t0 = time.monotonic()
     bar = tqdm(total=len(planned), initial=report.complete, desc="sweep", unit="trial", dynamic_ncols=True,
                disable={True: False, False: True, None: None}[progress], file=sys.stderr)
-    say = echo or (lambda line: tqdm.write(line, file=sys.stdout))
+    def say_default(line: str) -> None:
+        tqdm.write(line, file=sys.stdout)
+        sys.stdout.flush()  # a sweep's stdout is usually a log file (nohup): a line per trial as it finishes
+
+    say = echo or say_default
 
     def status_text() -> str:
         return (f"{report.complete}/{report.total} done, {len(executor.running())} running, "
