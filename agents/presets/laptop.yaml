@@ -7,9 +7,10 @@
 # * CrossMaze, goal 2 held out, 250k: Only Dense and Only Sparse (seed 0) both reach every training goal within
 #   20,000 steps and most within 500 by 200-250k (training episode length 450-470), 16 and 21 min per trial
 #   including the evaluations. At 100k neither had.
-# Whole preset, estimated from those per-trial times on 2 cores: 45 x 7.5 + 30 x 19 core-minutes / 2 = about 7.6 h.
+# Whole preset, estimated from those per-trial times on 2 cores: 45 x 7.5 + 30 x 19 core-minutes / 2 = about 7.6 h;
+# measured in the laptop sweep itself (34 trials): 7.5 and 15.4 min per trial, so about 6.7 h.
 description: "RoomSeen (eval RoomUnseen) x 9 schedules x 5 seeds at 150k; CrossMaze goal 2 held out x 6 schedules x 5 seeds at 250k"
-wall_time: "about 7.6 hours on 2 CPU cores (estimated from the tuning runs' per-trial wall times; the measured figure is in results/README.md)"
+wall_time: "about 6.7 hours on 2 CPU cores, from measured per-trial wall times (7.5 min per room trial, 15.4 min per cross-maze trial, one per core; results/README.md)"
 recipe: default
 cpus_per_trial: 1
 probes: [sharpness]                      # SAM sharpness of the final checkpoint, about 20 s per trial
