@@ -358,9 +358,12 @@ def test_sigkill_mid_sweep_then_restart_loses_and_duplicates_nothing(tmp_path: P
     sweep = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:
         def one_done_one_mid_run() -> bool:
+            # "Mid-run" means in its first half: the first two trials run side by side, so when one completes
+            # the other is nearly done too and may finish during its stop (seen on an idle machine); the third,
+            # started when a slot frees, is caught early instead.
             states = _statuses(out)
             return (any(s == "complete" for s, _ in states.values())
-                    and any(s == "running" and n > 0 for s, n in states.values()))
+                    and any(s == "running" and 0 < n <= 16384 // 2 for s, n in states.values()))
 
         _wait_for(one_done_one_mid_run, 240, "a complete trial and a trial mid-run")
     finally:
