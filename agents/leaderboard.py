@@ -89,7 +89,7 @@ def _one_code_version(git: Mapping[str, Any], versions: Mapping[str, Any]) -> st
 
 
 def code_version(manifest: Mapping[str, Any]) -> str:
-    """``tree:<id>`` (the git trees of :data:`~tolman.agents.manifest.CODE_PATHS` at the run's commit, so commits
+    """``tree:<id>`` (the git trees of :data:`~tolman.agents.git_state.CODE_PATHS` at the run's commit, so commits
     that only add results keep the version), ``commit:<sha>`` when that commit is not in this checkout,
     ``tolman-<version>`` outside git; ``+dirty`` when the run's code had uncommitted changes. A run resumed under
     other code lists each session's version in order, joined by ``>`` (so it is not pooled with single-version

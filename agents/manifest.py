@@ -12,7 +12,6 @@ from typing import TYPE_CHECKING, Any
 import torch
 
 from tolman.agents.evaluation import env_episode_limit, eval_protocol
-from tolman.agents.git_state import git_info
 
 if TYPE_CHECKING:
     from tolman.agents.envs import EvalSplit
@@ -21,7 +20,7 @@ if TYPE_CHECKING:
     from tolman.agents.train import TrainConfig
     from tolman.schedules import Schedule
 
-__all__ = ["MANIFEST_FORMAT", "SWITCH_RULE", "git_info", "hardware_info", "initial_manifest", "now_iso",
+__all__ = ["MANIFEST_FORMAT", "SWITCH_RULE", "hardware_info", "initial_manifest", "now_iso",
            "package_versions"]
 
 #: Version of the manifest schema below; bump it when a key changes meaning.
@@ -107,8 +106,8 @@ def initial_manifest(
       ``stage_modes_by_step``: ``[[0, mode0], [T1, mode1], ...]``, and ``switch_rule`` (:data:`SWITCH_RULE`);
     * ``ent_before``, ``ent_after``, ``seed``, ``steps``, ``n_envs``, ``vec_env``;
     * ``recipe``: the resolved recipe (:meth:`Recipe.to_dict`);
-    * ``versions``, ``git``, ``hardware``: provenance (:func:`package_versions`, :func:`git_info`,
-      :func:`hardware_info`);
+    * ``versions``, ``git``, ``hardware``: provenance (:func:`package_versions`,
+      :func:`~tolman.agents.git_state.git_info`, :func:`hardware_info`);
     * live fields, updated during the run: ``status`` (``running`` | ``interrupted`` | ``failed`` | ``complete``),
       ``resumable``, ``num_timesteps``, ``stage_switches`` (``[{"stage", "mode", "step", "env"}]``: the step at
       which each env began its first episode in that stage), ``steps_per_s``, ``checkpoints`` (file names),

@@ -53,24 +53,14 @@ def parse_probes(value: Any, where: str = "--probes") -> tuple[str, ...]:
     return tuple(names)
 
 
-def _final_step(manifest: Mapping[str, Any]) -> int | None:
-    checkpoints = manifest.get("checkpoints") or []
-    if checkpoints:
-        last = str(checkpoints[-1])
-        digits = last.removeprefix("step_").removesuffix(".zip")
-        if digits.isdigit():
-            return int(digits)
-    steps = to_float(manifest.get("num_timesteps"))
-    return None if steps is None else int(steps)
-
-
 def missing_probes(run_dir: Path, probes: Sequence[str], manifest: Mapping[str, Any]) -> list[str]:
-    """The probes of ``probes`` without a row at the run's final checkpoint step in their CSV."""
-    final = _final_step(manifest)
+    """The probes of ``probes`` without a row at the final checkpoint's step in their CSV, for a complete run
+    (its last checkpoint is written at ``num_timesteps``, the manifest's, so no checkpoint needs reading)."""
+    final = to_float(manifest.get("num_timesteps"))
     missing = []
     for name in probes:
         steps = {to_float(r.get("step")) for r in read_csv(Path(run_dir) / "probes" / SWEEP_PROBES[name])}
-        if final is None or float(final) not in steps:
+        if final is None or final not in steps:
             missing.append(name)
     return missing
 

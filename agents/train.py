@@ -44,7 +44,8 @@ from tolman.agents.callbacks import AtomicCSVWriter, EveryStepsCallback, Progres
 from tolman.agents.checkpoints import Checkpoint, save_checkpoint
 from tolman.agents.envs import check_env_id, cpu_count, eval_split_for, learner_env_kwargs, make_vec_env
 from tolman.agents.evaluation import EVAL_COLUMNS, HeldOutEvaluator
-from tolman.agents.manifest import git_info, initial_manifest, now_iso, package_versions
+from tolman.agents.git_state import git_info
+from tolman.agents.manifest import initial_manifest, now_iso, package_versions
 from tolman.agents.recipes import Recipe, load_recipe
 from tolman.agents.resume import ResumePoint, resume_point, run_identity
 from tolman.agents.rnd import RNDCallback, RNDRewardWrapper
