@@ -71,7 +71,7 @@ room: &room
     net_arch: [64]
   n_envs: 8
   eval: {episodes: 40, deterministic: false}
-  rnd: {coef: 1.0}
+  rnd: {coef: 0.15}
 
 # Fallback for a family this file does not know (e.g. a user maze registered with its own family): the maze
 # settings, which fit any image-observation TolmanEnv.
