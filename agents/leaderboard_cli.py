@@ -24,6 +24,7 @@ def run_leaderboard(args: argparse.Namespace) -> int:
     """Raw tables first (unless the source is a runs.csv), then the aggregates from runs.csv's rows alone."""
     from tolman.agents.leaderboard import BOARD_COLUMNS, CURVE_COLUMNS, POI_COLUMNS, RUN_COLUMNS, build_board, collect
     from tolman.agents.leaderboard_stats import DEFAULT_REPS
+    from tolman.agents.paper_table import COMPARISON_COLUMNS, comparison
     from tolman.agents.runfiles import atomic_write_csv
     from tolman.atomic import write_text_atomic
 
@@ -56,6 +57,8 @@ def run_leaderboard(args: argparse.Namespace) -> int:
     poi_csv = out.with_name("improvement.csv")
     atomic_write_csv(out, board.rows, BOARD_COLUMNS)
     atomic_write_csv(poi_csv, board.poi, POI_COLUMNS)
+    paper_csv = out.with_name("paper.csv")  # written even when empty, so an older comparison never lingers
+    atomic_write_csv(paper_csv, comparison(board.rows), COMPARISON_COLUMNS)
     left_out = board.n_runs - board.n_complete
     note = (f"{board.n_runs} runs, {board.n_complete} complete" +
             (f"; {left_out} incomplete runs left out (counted in n_incomplete)" if left_out else "") + ".")
@@ -66,7 +69,7 @@ def run_leaderboard(args: argparse.Namespace) -> int:
     text = markdown(board.rows, board.poi, note)
     print(text)
     written = [runs_csv, curves_csv] if not tables else []
-    written += [out, poi_csv]
+    written += [out, poi_csv, paper_csv]
     if args.md:
         write_text_atomic(args.md, text + "\n")
         written.append(args.md)
@@ -99,7 +102,9 @@ def add_leaderboard_parser(subparsers: Any) -> argparse.ArgumentParser:
         description="Collect RUN_DIRs into runs.csv (one row per run) and curves.csv, then aggregate runs.csv alone "
                     "into a long-format leaderboard (IQM, mean, 95%% stratified-bootstrap CI per env, split, "
                     "schedule and metric), the probability of improvement of each S2D variant over each other "
-                    "schedule (improvement.csv next to OUTPUT), a Markdown table and plots.",
+                    "schedule (improvement.csv next to OUTPUT), a Markdown table and plots. Sections the paper's "
+                    "table has a row for (the cross maze on all goals, the playroom) also get the paper's figures "
+                    "beside ours (paper.csv next to OUTPUT; header only when none has).",
     )
     parser.add_argument("sources", nargs="+", metavar="DIR",
                         help="RUN_DIRs or folders holding them (a sweep's --out), or one runs.csv to re-aggregate")

@@ -15,6 +15,7 @@ import numpy as np
 
 from tolman.agents.leaderboard import METRICS, schedule_order
 from tolman.agents.leaderboard_stats import DEFAULT_REPS, iqm_estimates, performance_profiles
+from tolman.agents.paper_table import PAPER_BUDGET, comparison
 from tolman.agents.run_results import to_float
 from tolman.agents.runfiles import atomic_write_bytes
 
@@ -97,6 +98,7 @@ def markdown(board_rows: Sequence[Mapping[str, Any]], poi_rows: Sequence[Mapping
             lines.append(f"| {schedule} | {count} | " + " | ".join(_cell(cells[m]) if m in cells else "–"
                                                                    for m in metrics) + " |")
         lines.append("")
+        lines += _paper_lines(comparison(rows))
         for metric in _POI_METRICS:
             pairs = [r for r in poi_by.get(key, []) if r["metric"] == metric]
             if not pairs and metric == "success_tight":  # an eval.csv from before the tight limit
@@ -115,6 +117,26 @@ def markdown(board_rows: Sequence[Mapping[str, Any]], poi_rows: Sequence[Mapping
                     f"{float(found[b]['ci_high']):.2f}]" if b in found else "–" for b in baselines) + " |")
             lines.append("")
     return "\n".join(lines)
+
+
+def _paper_lines(rows: Sequence[Mapping[str, Any]]) -> list[str]:
+    """The section's schedules beside the paper's row, success in percent (empty where the section has none)."""
+    if not rows:
+        return []
+    steps = sorted({str(r["steps"]) for r in rows if str(r.get("steps", ""))})
+
+    def ours(row: Mapping[str, Any]) -> str:
+        if row.get("iqm") in (None, ""):
+            return "–"
+        return f"{float(row['iqm']):.1f} [{float(row['ci_low']):.1f}, {float(row['ci_high']):.1f}]"
+
+    lines = [f"Against the paper's {rows[0]['task']} row (table \"sharpness\", {PAPER_BUDGET}; ours at "
+             f"{', '.join(steps) or '?'} env steps), success in %:", "",
+             "| schedule | paper | ours: IQM [95 % CI] | n |", "|---|---|---|---|"]
+    for row in rows:
+        paper = "–" if row["paper_perf"] in (None, "") else f"{float(row['paper_perf']):.2f} ± {row['paper_spread']}"
+        lines.append(f"| {row['schedule']} | {paper} | {ours(row)} | {row.get('n_runs') or 0} |")
+    return [*lines, ""]
 
 
 # ------------------------------------------------------------------------------------------------------- plots
