@@ -381,6 +381,30 @@ def test_rnd_schedule_trains_and_resumes(tmp_path: Path, fake_recipe: str) -> No
     assert modes == {"sparse"}  # the env only ever sees the task reward; the bonus is learner-side
 
 
+def test_rnd_with_a_zero_coefficient_is_the_sparse_run(tmp_path: Path) -> None:
+    """The RND module has no side effect but its bonus: it draws its target from its own seed, restores torch's
+    RNG and trains its predictor apart, so at coef 0 a run is the Only Sparse run bit for bit. (Its collapse on
+    RoomSeen at coef >= 0.5 is then the bonus's doing, not the wiring's.)"""
+    recipe = tmp_path / "rnd0.yaml"
+    recipe.write_text(FAKE_LSTM_RECIPE + "  rnd: {coef: 0.0}\n")
+    runs = {}
+    for schedule in ("sparse", "rnd"):
+        out = tmp_path / schedule
+        train(TrainConfig(env_id=FAKE, schedule=schedule, steps=512, out=out, recipe=str(recipe), n_envs=2,
+                          vec_env="dummy", checkpoint_every=512, eval_every=256, progress=False))
+        runs[schedule] = out
+    assert (runs["sparse"] / "eval.csv").read_bytes() == (runs["rnd"] / "eval.csv").read_bytes()
+
+    def learned(out: Path) -> dict[str, list[str]]:
+        import csv
+
+        with (out / "progress.csv").open() as handle:
+            rows = list(csv.DictReader(handle))
+        return {k: [r[k] for r in rows] for k in rows[0] if k.startswith(("train/", "rollout/"))}
+
+    assert learned(runs["sparse"]) == learned(runs["rnd"])  # same losses, episodes and returns at every update
+
+
 # ------------------------------------------------------------------------------------------ CLI
 
 
