@@ -58,6 +58,7 @@ _RND_KEYS = {
     "features_dim": 128,
     "n_epochs": 1,
     "batch_size": 256,
+    "terminal_bootstrap": False,
 }
 
 

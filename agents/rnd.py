@@ -13,6 +13,14 @@ the RND paper:
 The bonus times ``coef`` (from the recipe) is added to the env reward on the learner side, in a VecEnv wrapper
 *above* the per-env Monitors, so logged returns stay the unshaped task reward. We keep one value head (the bonus
 is simply added to the sparse reward) rather than Burda's two heads, which RecurrentPPO does not have.
+
+One head makes the intrinsic return episodic: ending an episode forfeits the bonus of every later step, so a
+positive bonus pays the agent to avoid ending episodes. Burda et al. use a non-episodic intrinsic value for exactly
+that reason. On RoomSeen, where touching either object ends the episode, it collapses the policy to spinning in
+place (held-out success 0 at coef 0.5 and 5, 2 seeds each; README, "RND on the rooms"). ``terminal_bootstrap``
+restores the non-episodic reading at terminations: the terminating step also gets ``coef * gamma * E[intrinsic
+return]``, the running mean of the normalised non-episodic intrinsic return, i.e. what the episode's continuation
+would have been worth on average. Truncations need nothing: the learner already bootstraps them with its value.
 """
 
 from __future__ import annotations
@@ -74,6 +82,8 @@ class RNDRewardWrapper(VecEnvWrapper):
     :param batch_size: predictor minibatch size.
     :param seed: seeds the random target (so a run's bonus is reproducible).
     :param obs_key: Dict observation key of the image (default: the first 3-D Box).
+    :param terminal_bootstrap: add the mean normalised intrinsic return (times ``coef * gamma``) at each
+        termination, so ending an episode costs no bonus on average (module docstring).
     """
 
     def __init__(
@@ -89,6 +99,7 @@ class RNDRewardWrapper(VecEnvWrapper):
         batch_size: int = 256,
         seed: int = 0,
         obs_key: str | None = None,
+        terminal_bootstrap: bool = False,
     ) -> None:
         super().__init__(venv)
         if not coef >= 0:
@@ -102,6 +113,7 @@ class RNDRewardWrapper(VecEnvWrapper):
         self.update_proportion = float(update_proportion)
         self.n_epochs = int(n_epochs)
         self.batch_size = int(batch_size)
+        self.terminal_bootstrap = bool(terminal_bootstrap)
         generator_state = torch.random.get_rng_state()
         torch.manual_seed(seed)  # the target's weights are the bonus's definition: make them a function of seed
         self.target = _embedding_net(self.shape, features_dim)
@@ -148,7 +160,12 @@ class RNDRewardWrapper(VecEnvWrapper):
         # Non-episodic intrinsic return (Burda et al.): exploration value does not stop at episode ends.
         self._ret = self._ret * self.gamma + raw
         self.ret_rms.update(self._ret)
-        normalised = raw / np.sqrt(self.ret_rms.var + 1e-8)
+        scale = np.sqrt(self.ret_rms.var + 1e-8)
+        normalised = raw / scale
+        if self.terminal_bootstrap:
+            terminated = np.array([bool(d) and not infos[i].get("TimeLimit.truncated", False)
+                                   for i, d in enumerate(dones)])
+            normalised = normalised + terminated * self.gamma * self.ret_rms.mean / scale
         for i, info in enumerate(infos):
             info["intrinsic_reward"] = float(normalised[i])
         self._buffer.append(frames)
