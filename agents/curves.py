@@ -171,6 +171,13 @@ def summarise_curves(runs: Sequence[RunCurves]) -> list[dict[str, object]]:
     return rows
 
 
+def _legend_labels(labels: Sequence[str]) -> dict[str, str]:
+    """Group labels as the legend shows them: a recipe given as a YAML path by its file name, where those names
+    stay distinct (the folders only make the legend unreadable); otherwise as they are."""
+    short = {label: Path(label).stem if label.endswith((".yaml", ".yml")) else label for label in labels}
+    return short if len(set(short.values())) == len(short) else {label: label for label in labels}
+
+
 def plot_curves(runs: Sequence[RunCurves], out: Path, title: str | None = None, goal: str = "all",
                 references: Sequence[tuple[str, str | None, str, float]] = ()) -> None:
     """One panel per metric and source (training episodes, held-out evaluation) with one colour per group,
@@ -180,6 +187,9 @@ def plot_curves(runs: Sequence[RunCurves], out: Path, title: str | None = None, 
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.ticker import FuncFormatter
+
+    from tolman.agents.axis_format import steps_label
 
     if not runs:
         raise ValueError("run_dirs: no runs to plot")
@@ -193,7 +203,10 @@ def plot_curves(runs: Sequence[RunCurves], out: Path, title: str | None = None, 
     for ax in axes[len(panels):]:
         ax.axis("off")
     colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
-    for (label, members), colour in zip(_groups(runs).items(), colours * 10, strict=False):
+    groups = _groups(runs)
+    shown = _legend_labels(list(groups))
+    for (label, members), colour in zip(groups.items(), colours * 10, strict=False):
+        label = shown[label]
         for ax, (metric, source) in zip(axes, panels, strict=False):
             for run in members:
                 steps, values = run.curve(metric, source)
@@ -210,6 +223,7 @@ def plot_curves(runs: Sequence[RunCurves], out: Path, title: str | None = None, 
         ax.set_title(where, fontsize=10)
         ax.set_ylabel(METRICS[metric].label)
         ax.set_xlabel("env steps")
+        ax.xaxis.set_major_formatter(FuncFormatter(steps_label))
         ax.grid(alpha=0.3)
         if METRICS[metric].rate:
             ax.set_ylim(-0.02, 1.02)

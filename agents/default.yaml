@@ -71,7 +71,9 @@ room: &room
     net_arch: [64]
   n_envs: 8
   eval: {episodes: 40, deterministic: false}
-  rnd: {coef: 5.0}
+  # RND (schedule rnd), README "RND on the rooms": coef 5 and 0.5 without the terminal bootstrap (recipes.py)
+  # collapsed to touching nothing (held-out success 0-0.075, 2 seeds each); 0.5 with it: 0.325 / 0.325.
+  rnd: {coef: 0.5}
 
 # Fallback for a family this file does not know (e.g. a user maze registered with its own family): the maze
 # settings, which fit any image-observation TolmanEnv.

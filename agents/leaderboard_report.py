@@ -13,6 +13,7 @@ from typing import Any
 
 import numpy as np
 
+from tolman.agents.axis_format import steps_label
 from tolman.agents.leaderboard import METRICS, schedule_order
 from tolman.agents.leaderboard_stats import DEFAULT_REPS, iqm_estimates, performance_profiles
 from tolman.agents.paper_table import PAPER_BUDGET, comparison
@@ -166,14 +167,6 @@ def _save(fig: Any, path: Path) -> None:
     atomic_write_bytes(path, buffer.getvalue())
 
 
-def _steps_label(value: float, _pos: Any = None) -> str:
-    """``150k``, ``2.5M``: full step counts run into each other on a 5-inch axis."""
-    for scale, suffix in ((1e6, "M"), (1e3, "k")):
-        if abs(value) >= scale:
-            return f"{value / scale:g}{suffix}"
-    return f"{value:g}"
-
-
 def _grid(curves: Sequence[tuple[np.ndarray, np.ndarray]]) -> tuple[np.ndarray, np.ndarray]:
     """Curves on the first run's steps up to where every run reaches (interpolated, never extrapolated)."""
     end = min(s[-1] for s, _ in curves)
@@ -255,7 +248,7 @@ def plot_curves(curve_rows: Sequence[Mapping[str, Any]], out_dir: Path, *, reps:
                     np.array(grid_key), points, intervals, algorithms=list(points),
                     colors={names[s]: colors[s] for s in members}, xlabel="env steps", ylabel=label, ax=ax,
                     labelsize="medium", ticklabelsize="small", marker="" if len(grid_key) > 12 else ".", linewidth=2)
-            ax.xaxis.set_major_formatter(FuncFormatter(_steps_label))
+            ax.xaxis.set_major_formatter(FuncFormatter(steps_label))
             for schedule in (s for s in schedules if (key, metric, s) in planned):
                 for t in sorted(switches[(key, schedule)]):
                     ax.axvline(t, color=colors[schedule], linestyle=":", linewidth=1.3)

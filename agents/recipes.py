@@ -58,7 +58,9 @@ _RND_KEYS = {
     "features_dim": 128,
     "n_epochs": 1,
     "batch_size": 256,
-    "terminal_bootstrap": False,
+    # On: a positive bonus with one episodic value head pays the agent to avoid ending episodes, which collapsed
+    # RoomSeen to spinning in place (README, "RND on the rooms"); the bootstrap restores Burda's non-episodic reading.
+    "terminal_bootstrap": True,
 }
 
 

@@ -161,3 +161,14 @@ def test_cli_rejects_a_rate_reference_out_of_range_and_runs_without_the_metric(
     err = capsys.readouterr().err.strip()
     assert err.startswith("tolman: error:") and "\n" not in err
     assert not (tmp_path / "a.png").exists() and not (tmp_path / "b.png").exists()
+
+
+def test_legend_shows_recipe_files_by_name_unless_names_collide() -> None:
+    from tolman.agents.curves import _legend_labels
+
+    assert _legend_labels(["default", "results/t/a.yaml", "x/b.yml"]) == {
+        "default": "default", "results/t/a.yaml": "a", "x/b.yml": "b"}
+    # Two files of one name (or a file named like a built-in recipe) keep their paths: never two groups, one label.
+    both = ["r1/a.yaml", "r2/a.yaml"]
+    assert _legend_labels(both) == {p: p for p in both}
+    assert _legend_labels(["default", "mine/default.yaml"])["mine/default.yaml"] == "mine/default.yaml"

@@ -298,9 +298,9 @@ def test_bad_leaderboard_input_is_one_line_exit_2(tmp_path: Path, capsys: pytest
 
 
 def test_curve_axes_label_steps_in_k_and_m() -> None:
-    from tolman.agents.leaderboard_report import _steps_label
+    from tolman.agents.axis_format import steps_label
 
-    assert [_steps_label(v) for v in (0, 500, 20_000, 150_000, 2_500_000, 10_000_000)] == [
+    assert [steps_label(v) for v in (0, 500, 20_000, 150_000, 2_500_000, 10_000_000)] == [
         "0", "500", "20k", "150k", "2.5M", "10M"]
 
 
