@@ -1,3 +1,5 @@
+# RND tuning on RoomSeen (README, "RND on the rooms"): agents/default.yaml of the time with the rooms rnd line changed.
+# terminal_bootstrap is written out because its default changed to true after these runs.
 # tolman's CPU-efficient recipe: the same learner (sb3-contrib's RecurrentPPO, as SequencePPO: only its minibatches
 # differ) made cheap per step.
 #
@@ -43,7 +45,7 @@ maze: &maze
   # ~2 px tall.
   env_kwargs: {obs_width: 57, obs_height: 32}
   eval: {episodes: 12, deterministic: false}
-  rnd: {coef: 0.5}
+  rnd: {coef: 0.5, terminal_bootstrap: false}
 
 # Rooms. Measured on RoomSeen (README, "Learning per step" and "Re-tuning the default"):
 # * minibatch (see the header). With sb3-contrib's contiguous batches of 128 or 256 (lr 2.5e-4 or 3e-4, entropy
@@ -71,7 +73,7 @@ room: &room
     net_arch: [64]
   n_envs: 8
   eval: {episodes: 40, deterministic: false}
-  rnd: {coef: 0.15}
+  rnd: {coef: 0.15, terminal_bootstrap: false}
 
 # Fallback for a family this file does not know (e.g. a user maze registered with its own family): the maze
 # settings, which fit any image-observation TolmanEnv.

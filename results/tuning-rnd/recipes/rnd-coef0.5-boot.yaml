@@ -1,3 +1,5 @@
+# RND tuning on RoomSeen (README, "RND on the rooms"): agents/default.yaml of the time with the rooms rnd line changed.
+# terminal_bootstrap is written out because its default changed to true after these runs.
 # tolman's CPU-efficient recipe: the same learner (sb3-contrib's RecurrentPPO, as SequencePPO: only its minibatches
 # differ) made cheap per step.
 #
