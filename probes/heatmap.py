@@ -31,7 +31,7 @@ import numpy as np
 from tolman.agents.runfiles import atomic_write_csv
 from tolman.atomic import write_bytes_atomic
 from tolman.probes.loader import ProbeRun
-from tolman.probes.plots import colours, mark_transitions, plt, save_figure
+from tolman.probes.plots import colours, mark_transitions, panel_title, plt, save_figure
 from tolman.probes.trajectory import Episode, play_episodes
 
 __all__ = ["ARM_COLUMNS", "ArmAxis", "HeatmapResult", "arm_axes", "first_arm", "heatmaps", "most_frequent_path"]
@@ -293,7 +293,7 @@ def plot_comparison(path: Path, results: Sequence[tuple[ProbeRun, HeatmapResult,
             ax.imshow(np.ma.masked_equal(pooled, 0.0), extent=(0, width, height, 0), cmap="plasma",
                       norm=LogNorm(vmin=max(positive.min(), 1e-4), vmax=positive.max()), alpha=0.75,
                       interpolation="nearest")
-        ax.set_title(f"{run.label}\nstep {result.step}", fontsize=8)
+        ax.set_title(f"{panel_title(run.label)}\nstep {result.step}", fontsize=8)
         ax.set_xticks([])
         ax.set_yticks([])
     fig.suptitle("occupancy at the last checkpoint", fontsize=9)

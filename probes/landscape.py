@@ -43,7 +43,7 @@ from tolman.probes.directions import (
     save_directions,
 )
 from tolman.probes.loader import Agent, ProbeRun
-from tolman.probes.plots import plt, save_figure
+from tolman.probes.plots import panel_title, plt, save_figure
 from tolman.probes.ppo_loss import DEFAULT_BATCH, TERMS, BatchLoss, BatchSettings, frozen_batch
 
 __all__ = ["LandscapeResult", "landscape", "landscape_pair", "shared_checkpoint", "surface"]
@@ -291,8 +291,8 @@ def plot_pair(surface_path: Path, contour_path: Path, a: LandscapeResult, b: Lan
     fig.tight_layout()
     save_figure(fig, surface_path, DPI)
     zs = a.surfaces[a.term][a.steps.index(shared)] if shared in a.steps else None
-    panels = [(f"shared @ {shared}", zs), (f"{a.run.label} @ {a.steps[-1]}", za),
-              (f"{b.run.label} @ {b.steps[-1]}", zb)]
+    panels = [(f"shared @ {shared}", zs), (f"{panel_title(a.run.label)} @ {a.steps[-1]}", za),
+              (f"{panel_title(b.run.label)} @ {b.steps[-1]}", zb)]
     panels = [(t, z) for t, z in panels if z is not None]
     levels = _levels(*[z for _, z in panels])
     fig, axes = plt.subplots(1, len(panels), figsize=(3.3 * len(panels), 3.0), squeeze=False)
@@ -311,7 +311,7 @@ def plot_runs(path: Path, results: Sequence[LandscapeResult]) -> Path:
         a, b = np.meshgrid(result.alphas, result.betas, indexing="ij")
         ax = fig.add_subplot(1, len(results), k + 1, projection="3d")
         ax.plot_surface(a, b, result.surfaces[result.term][-1], cmap="viridis", linewidth=0)
-        ax.set_title(f"{result.run.label}\nstep {result.steps[-1]}", fontsize=7)
+        ax.set_title(f"{panel_title(result.run.label)}\nstep {result.steps[-1]}", fontsize=7)
         ax.set_xlabel("α", fontsize=7)
         ax.set_ylabel("β", fontsize=7)
         ax.tick_params(labelsize=6)

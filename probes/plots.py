@@ -16,7 +16,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 from tolman.atomic import write_bytes_atomic  # noqa: E402
 from tolman.probes.loader import Transition  # noqa: E402
 
-__all__ = ["Series", "colours", "curve_figure", "mark_transitions", "save_figure"]
+__all__ = ["Series", "colours", "curve_figure", "mark_transitions", "panel_title", "save_figure"]
 
 #: Small PNGs for the README (< 200 KB each).
 DPI = 90
@@ -30,6 +30,14 @@ class Series:
     steps: Sequence[float]
     values: Sequence[float]
     transitions: Sequence[Transition] = ()
+
+
+def panel_title(label: str, width: int = 34) -> str:
+    """A run label for a narrow panel: ``{env}__{kwargs}__{schedule}__s{seed}`` broken at its ``__`` parts into
+    lines of at most ``width`` characters, since side-by-side panels' one-line titles run into each other."""
+    import textwrap
+
+    return "\n".join(textwrap.wrap(label.replace("__", " · "), width, break_long_words=False))
 
 
 def colours() -> list[str]:

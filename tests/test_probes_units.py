@@ -226,3 +226,13 @@ def test_sharpness_is_zero_at_rho_zero_and_non_negative_otherwise(cross: tuple[A
     space = ParameterSpace(agent.model.policy)
     with space.at(parameters(agent.model.policy), (1.0, x)) as moved:
         assert not torch.equal(moved.action_net.weight, agent.model.policy.action_net.weight)
+
+
+def test_panel_titles_break_run_names_at_their_parts() -> None:
+    from tolman.probes.plots import panel_title
+
+    label = "Tolman-CrossMaze-v0__held_out_goal=2__sparse__s0 (sparse)"
+    lines = panel_title(label).split("\n")
+    assert len(lines) > 1 and all(len(line) <= 34 for line in lines)
+    assert " ".join(lines).replace(" · ", "__") == label  # nothing dropped, only re-broken
+    assert panel_title("short") == "short"
