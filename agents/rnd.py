@@ -152,10 +152,12 @@ class RNDRewardWrapper(VecEnvWrapper):
         frames = self._frames(obs).copy()
         # The bonus belongs to the state the action led to: for a finished episode that is the terminal
         # observation, not the next episode's first frame.
-        for i, done in enumerate(dones):
-            terminal = infos[i].get("terminal_observation") if done else None
+        terminated = np.zeros(len(dones), dtype=bool)
+        for i in np.flatnonzero(dones):
+            terminal = infos[i].get("terminal_observation")
             if terminal is not None:
                 frames[i] = self._frames(terminal)
+            terminated[i] = not infos[i].get("TimeLimit.truncated", False)
         self.obs_rms.update(frames.astype(np.float64))
         raw = self.bonus(frames)
         # Non-episodic intrinsic return (Burda et al.): exploration value does not stop at episode ends.
@@ -164,8 +166,6 @@ class RNDRewardWrapper(VecEnvWrapper):
         scale = np.sqrt(self.ret_rms.var + 1e-8)
         normalised = raw / scale
         if self.terminal_bootstrap:
-            terminated = np.array([bool(d) and not infos[i].get("TimeLimit.truncated", False)
-                                   for i, d in enumerate(dones)])
             normalised = normalised + terminated * self.gamma * self.ret_rms.mean / scale
         for i, info in enumerate(infos):
             info["intrinsic_reward"] = float(normalised[i])

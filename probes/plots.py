@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import io
+import textwrap
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -35,8 +36,6 @@ class Series:
 def panel_title(label: str, width: int = 34) -> str:
     """A run label for a narrow panel: ``{env}__{kwargs}__{schedule}__s{seed}`` broken at its ``__`` parts into
     lines of at most ``width`` characters, since side-by-side panels' one-line titles run into each other."""
-    import textwrap
-
     return "\n".join(textwrap.wrap(label.replace("__", " · "), width, break_long_words=False))
 
 
