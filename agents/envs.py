@@ -8,7 +8,7 @@ import os
 import signal
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -23,6 +23,7 @@ __all__ = [
     "UnshapedMonitor",
     "check_env_id",
     "default_start_method",
+    "default_env_kwargs",
     "env_accepts",
     "eval_split_for",
     "learner_env_kwargs",
@@ -47,17 +48,32 @@ def check_env_id(env_id: str) -> str:
     return bare
 
 
-def env_accepts(env_id: str, kwarg: str) -> bool:
-    """Whether the env's constructor takes ``kwarg`` (test fakes have no ``shaping_gamma``)."""
+def _constructor_parameters(env_id: str) -> Mapping[str, inspect.Parameter] | None:
+    """The env constructor's parameters, or None where they cannot be read."""
     entry = gym.spec(env_id).entry_point
     if isinstance(entry, str):
         module, _, attr = entry.partition(":")
         entry = getattr(__import__(module, fromlist=[attr]), attr)
     try:
-        params = inspect.signature(entry).parameters
+        return inspect.signature(entry).parameters
     except (TypeError, ValueError):
+        return None
+
+
+def env_accepts(env_id: str, kwarg: str) -> bool:
+    """Whether the env's constructor takes ``kwarg`` (test fakes have no ``shaping_gamma``)."""
+    params = _constructor_parameters(env_id)
+    if params is None:
         return False
     return kwarg in params or any(p.kind is inspect.Parameter.VAR_KEYWORD for p in params.values())
+
+
+def default_env_kwargs(env_id: str) -> dict[str, Any]:
+    """The kwargs an env id is made with when none are given: its constructor's defaults under the id's
+    registered kwargs (so a CrossMaze run that names no ``held_out_goal`` reads as holding out goal 2)."""
+    params = _constructor_parameters(env_id) or {}
+    defaults = {name: p.default for name, p in params.items() if p.default is not inspect.Parameter.empty}
+    return {**defaults, **(gym.spec(env_id).kwargs or {})}
 
 
 def learner_env_kwargs(env_id: str, gamma: float, *layers: dict[str, Any]) -> dict[str, Any]:

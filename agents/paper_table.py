@@ -64,8 +64,15 @@ PAPER_ROWS: tuple[PaperRow, ...] = (
          "22.95±0.03 21.94±0.02 25.78±0.03 17.50±0.02 18.91±0.02 16.06±0.01 17.22±0.01 17.59±0.01"),
 )
 
-# The variant kwargs a runs.csv row leaves out because they are the env's defaults (the cross maze holds out goal 2).
-_DEFAULT_KWARGS: dict[str, dict[str, Any]] = {"Tolman/CrossMaze-v0": {"held_out_goal": 2}}
+
+def _defaults(env: str) -> dict[str, Any]:
+    """The kwargs a ``runs.csv`` row leaves out because they are the env's defaults; none for an unknown id."""
+    import gymnasium as gym
+
+    import tolman  # noqa: F401  (registers the Tolman/* ids)
+    from tolman.agents.envs import default_env_kwargs  # lazy: a leaderboard without a paper row needs no SB3
+
+    return default_env_kwargs(env) if env in gym.registry else {}
 
 
 def paper_row(env: str, kwargs: str | Mapping[str, Any], split: str) -> PaperRow | None:
@@ -75,9 +82,10 @@ def paper_row(env: str, kwargs: str | Mapping[str, Any], split: str) -> PaperRow
     2); a run whose kwargs differ in anything else (a texture seed, say) matches no row.
     """
     given = json.loads(kwargs) if isinstance(kwargs, str) and kwargs else dict(kwargs or {})
-    resolved = {**_DEFAULT_KWARGS.get(env, {}), **given}
-    for row in PAPER_ROWS:
-        if row.env == env and row.split == split and resolved == {**_DEFAULT_KWARGS.get(env, {}), **row.kwargs}:
+    rows = [row for row in PAPER_ROWS if row.env == env and row.split == split]
+    defaults = _defaults(env) if rows else {}
+    for row in rows:
+        if {**defaults, **given} == {**defaults, **row.kwargs}:
             return row
     return None
 

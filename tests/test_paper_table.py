@@ -8,6 +8,7 @@ from pathlib import Path
 import pytest
 from test_leaderboard import board_grid, fake_run, read_csv
 
+from tolman.agents.envs import default_env_kwargs
 from tolman.agents.paper_table import PAPER_ROWS, comparison, paper_row
 from tolman.cli import main as cli_main
 from tolman.registry import env_ids
@@ -43,11 +44,19 @@ def test_rows_equal_the_papers_latex_table() -> None:
     ("Tolman/Playroom-v0", "{}", "eval/all", "Playroom"),
     ("Tolman/CrossMaze-v0", '{"held_out_goal":2}', "eval/held_out", None),  # the paper scores all three goals
     ("Tolman/CrossMaze-v0", '{"held_out_goal":2,"texture_seed":3}', "eval/all", None),  # another variant
+    ("Tolman/CrossMaze-v0", '{"texture_seed":0}', "eval/all", "Cross Maze 2"),  # defaults spelled out
+    ("Tolman/CrossMaze-v0", '{"held_out_goal":1,"texture_seed":0}', "eval/all", "Cross Maze 1"),
     ("Tolman/RoomSeen-v0", "{}", "unseen/all", None),  # no row in the table
 ])
 def test_paper_row_matching(env: str, kwargs: str, split: str, task: str | None) -> None:
     row = paper_row(env, kwargs, split)
     assert (row.task if row else None) == task
+
+
+def test_default_kwargs_come_from_the_env_constructor() -> None:
+    # The matching above relies on these, read from the code rather than restated.
+    assert default_env_kwargs("Tolman/CrossMaze-v0")["held_out_goal"] == 2
+    assert default_env_kwargs("Tolman/RoomUnseen-v0")["wall_set"] == "unseen"  # the id's kwargs win
 
 
 def test_comparison_is_in_percent_and_keeps_either_sides_schedules(tmp_path: Path) -> None:
