@@ -66,13 +66,12 @@ PAPER_ROWS: tuple[PaperRow, ...] = (
 
 
 def _defaults(env: str) -> dict[str, Any]:
-    """The kwargs a ``runs.csv`` row leaves out because they are the env's defaults; none for an unknown id."""
-    import gymnasium as gym
-
+    """The kwargs a ``runs.csv`` row leaves out because they are the env's defaults (``env`` names a paper row,
+    so it is a Tolman id)."""
     import tolman  # noqa: F401  (registers the Tolman/* ids)
     from tolman.agents.envs import default_env_kwargs  # lazy: a leaderboard without a paper row needs no SB3
 
-    return default_env_kwargs(env) if env in gym.registry else {}
+    return default_env_kwargs(env)
 
 
 def paper_row(env: str, kwargs: str | Mapping[str, Any], split: str) -> PaperRow | None:
