@@ -1,22 +1,23 @@
-"""The leaderboard's statistics, on rliable (Agarwal et al. 2021, ``rliable==1.2.0``): interquartile means with
-95 % stratified-bootstrap confidence intervals, probabilities of improvement and performance profiles.
+"""The leaderboard's statistics, after rliable (Agarwal et al. 2021, ``rliable==1.2.0``): interquartile means with
+95 % percentile-bootstrap confidence intervals, probabilities of improvement and performance profiles.
 
 Point estimates are rliable's own functions (``metrics.aggregate_iqm``, ``metrics.probability_of_improvement``,
-``library.run_score_deviation``). Intervals are rliable's bootstraps (``library.get_interval_estimates``, which
-runs ``StratifiedBootstrap`` or, for two samples, ``StratifiedIndependentBootstrap``) applied to *stacked* cells:
-rliable resamples every column of a ``runs × tasks`` matrix on its own, so the cells of a leaderboard that have
-the same number of runs are bootstrapped together as the columns of one matrix, with vectorised statistics that
-equal rliable's column by column (tested). That is what keeps 500 runs under the 30 s goal: arch's bootstrap
-loop costs about 0.2 ms per replication whatever the matrix, so one call per cell would take minutes.
+``library.run_score_deviation``). Intervals are percentile bootstraps of arch, the library rliable's bootstraps are
+built on, with what rliable's ``StratifiedBootstrap`` draws for one task: the runs of a cell resampled with
+replacement (``IndependentSamplesBootstrap`` for two samples, each resampled on its own, as rliable's
+``StratifiedIndependentBootstrap``). Cells with the same number of runs are bootstrapped together as the columns of
+one matrix whose *rows* are resampled, with vectorised statistics that equal rliable's column by column (tested).
 
-rliable draws from numpy's global RNG (``np.random.choice``) whatever ``random_state`` says, so every call here
-seeds it and restores the caller's state afterwards: the same ``runs.csv`` gives the same CIs.
+Why rows and not rliable's per-column draws: every cell of ``n`` runs then sees the same resampling indices, drawn
+from a generator seeded by ``(seed, n)`` alone, so a cell's CI is a function of its own runs. With rliable's
+per-column draws a cell's CI moved whenever an unrelated cell joined the leaderboard. Why batched at all: arch's
+bootstrap loop costs about 0.2 ms per replication whatever the matrix, so one call per cell would take minutes at
+500 runs.
 """
 
 from __future__ import annotations
 
-from collections.abc import Iterator, Sequence
-from contextlib import contextmanager
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -38,14 +39,21 @@ class Estimate:
     high: float
 
 
-@contextmanager
-def _seeded(seed: int) -> Iterator[None]:
-    state = np.random.get_state()
-    np.random.seed(seed)
-    try:
-        yield
-    finally:
-        np.random.set_state(state)
+def _generator(seed: int, *sizes: int) -> np.random.Generator:
+    # Seeded by the sample sizes alone, not by which other cells share the call: see the module docstring.
+    return np.random.default_rng([seed, *sizes])
+
+
+def _row_bootstrap(samples: Sequence[np.ndarray], statistic: Callable[..., np.ndarray], reps: int,
+                   seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """95 % percentile CI of ``statistic`` over row resamples of each ``runs × cells`` matrix in ``samples`` (one:
+    ``IIDBootstrap``; two, resampled independently: ``IndependentSamplesBootstrap``)."""
+    from arch.bootstrap import IIDBootstrap, IndependentSamplesBootstrap
+
+    rng = _generator(seed, *(len(s) for s in samples))
+    kind = IIDBootstrap if len(samples) == 1 else IndependentSamplesBootstrap
+    ci = kind(*samples, seed=rng).conf_int(statistic, reps=reps, size=_CONFIDENCE, method="percentile")
+    return ci[0], ci[1]
 
 
 def iqm(values: Sequence[float]) -> float:
@@ -76,20 +84,15 @@ def iqm_estimates(samples: Sequence[Sequence[float]], *, reps: int = DEFAULT_REP
 
     :raises ValueError: an empty sample.
     """
-    from rliable import library
-
     arrays = [np.asarray(s, dtype=float) for s in samples]
     if any(len(a) == 0 for a in arrays):
         raise ValueError("iqm_estimates: every sample needs at least one run")
     out: list[Estimate | None] = [None] * len(arrays)
-    with _seeded(seed):
-        for _, members in sorted(_by_length(arrays).items()):
-            matrix = np.stack([arrays[i] for i in members], axis=1)  # runs x cells
-            _, intervals = library.get_interval_estimates({"cells": matrix}, _column_iqm, reps=reps,
-                                                          confidence_interval_size=_CONFIDENCE)
-            low, high = intervals["cells"]
-            for j, i in enumerate(members):
-                out[i] = Estimate(iqm(arrays[i]), float(low[j]), float(high[j]))
+    for _, members in sorted(_by_length(arrays).items()):
+        matrix = np.stack([arrays[i] for i in members], axis=1)  # runs x cells
+        low, high = _row_bootstrap([matrix], _column_iqm, reps, seed)
+        for j, i in enumerate(members):
+            out[i] = Estimate(iqm(arrays[i]), float(low[j]), float(high[j]))
     return [e for e in out if e is not None]
 
 
@@ -111,8 +114,6 @@ def _column_poi(x: np.ndarray, y: np.ndarray) -> np.ndarray:
 def poi_estimates(pairs: Sequence[tuple[Sequence[float], Sequence[float]]], *, reps: int = DEFAULT_REPS,
                   seed: int = 0) -> list[Estimate]:
     """P(X > Y) and its 95 % CI (X and Y resampled independently) of each ``(x, y)`` pair."""
-    from rliable import library
-
     xs = [np.asarray(x, dtype=float) for x, _ in pairs]
     ys = [np.asarray(y, dtype=float) for _, y in pairs]
     if any(len(a) == 0 for a in xs + ys):
@@ -121,15 +122,12 @@ def poi_estimates(pairs: Sequence[tuple[Sequence[float], Sequence[float]]], *, r
     for i, (x, y) in enumerate(zip(xs, ys, strict=True)):
         groups.setdefault((len(x), len(y)), []).append(i)
     out: list[Estimate | None] = [None] * len(pairs)
-    with _seeded(seed):
-        for _, members in sorted(groups.items()):
-            x = np.stack([xs[i] for i in members], axis=1)
-            y = np.stack([ys[i] for i in members], axis=1)
-            _, intervals = library.get_interval_estimates({"pairs": [x, y]}, _column_poi, reps=reps,
-                                                          confidence_interval_size=_CONFIDENCE)
-            low, high = intervals["pairs"]
-            for j, i in enumerate(members):
-                out[i] = Estimate(probability_of_improvement(xs[i], ys[i]), float(low[j]), float(high[j]))
+    for _, members in sorted(groups.items()):
+        x = np.stack([xs[i] for i in members], axis=1)
+        y = np.stack([ys[i] for i in members], axis=1)
+        low, high = _row_bootstrap([x, y], _column_poi, reps, seed)
+        for j, i in enumerate(members):
+            out[i] = Estimate(probability_of_improvement(xs[i], ys[i]), float(low[j]), float(high[j]))
     return [e for e in out if e is not None]
 
 
@@ -148,12 +146,9 @@ def performance_profiles(samples: dict[str, Sequence[float]], taus: np.ndarray, 
     def stacked_profile(matrix: np.ndarray) -> np.ndarray:  # runs x methods -> (methods * taus,)
         return (matrix[:, :, None] > taus[None, None, :]).mean(axis=0).ravel()
 
-    with _seeded(seed):
-        for _, members in sorted(_by_length([arrays[k] for k in names]).items()):
-            matrix = np.stack([arrays[names[i]] for i in members], axis=1)
-            _, intervals = library.get_interval_estimates({"m": matrix}, stacked_profile, reps=reps,
-                                                          confidence_interval_size=_CONFIDENCE)
-            low, high = (b.reshape(len(members), len(taus)) for b in intervals["m"])
-            for j, i in enumerate(members):
-                cis[names[i]] = np.stack([low[j], high[j]])
+    for _, members in sorted(_by_length([arrays[k] for k in names]).items()):
+        matrix = np.stack([arrays[names[i]] for i in members], axis=1)
+        low, high = (b.reshape(len(members), len(taus)) for b in _row_bootstrap([matrix], stacked_profile, reps, seed))
+        for j, i in enumerate(members):
+            cis[names[i]] = np.stack([low[j], high[j]])
     return profiles, cis

@@ -107,6 +107,54 @@ def test_bootstrap_cis_bracket_the_iqm_and_are_reproducible() -> None:
     assert wide.high - wide.low > narrow.high - narrow.low
 
 
+def test_a_cells_interval_does_not_depend_on_the_other_cells() -> None:
+    # Adding a schedule to a leaderboard must not move the CIs of the schedules already on it.
+    rng = np.random.default_rng(2)
+    cell, pair = rng.random(5), (rng.random(5), rng.random(4))
+    alone = iqm_estimates([cell], reps=400)[0]
+    crowded = iqm_estimates([rng.random(5), cell, rng.random(5), rng.random(3)], reps=400)[1]
+    assert alone == crowded
+    assert poi_estimates([pair], reps=400)[0] == poi_estimates([(rng.random(5), rng.random(4)), pair], reps=400)[1]
+    taus = np.linspace(0, 1, 5)
+    _, few = performance_profiles({"a": cell}, taus, reps=400)
+    _, many = performance_profiles({"b": rng.random(5), "a": cell}, taus, reps=400)
+    np.testing.assert_array_equal(few["a"], many["a"])
+    assert iqm_estimates([cell], reps=400, seed=1)[0] != alone  # the seed still matters
+
+
+def test_intervals_agree_with_rliables_own_bootstrap() -> None:
+    # Same resampling scheme as rliable's StratifiedBootstrap for one task, other random stream: at many
+    # replications the percentile bounds agree closely (deterministic: both are seeded).
+    from rliable import library
+
+    rng = np.random.default_rng(4)
+    x, y = rng.random(6), rng.random(5)
+    ours = iqm_estimates([x], reps=5_000)[0]
+    state = np.random.get_state()
+    np.random.seed(0)  # rliable draws from numpy's global RNG
+    _, theirs = library.get_interval_estimates({"x": x.reshape(-1, 1)}, _iqm_column, reps=5_000)
+    _, theirs_poi = library.get_interval_estimates({"p": [x.reshape(-1, 1), y.reshape(-1, 1)]}, _poi_column,
+                                                   reps=5_000)
+    np.random.set_state(state)
+    assert (ours.low, ours.high) == (pytest.approx(theirs["x"][0][0], abs=0.02),
+                                     pytest.approx(theirs["x"][1][0], abs=0.02))
+    poi = poi_estimates([(x, y)], reps=5_000)[0]
+    assert (poi.low, poi.high) == (pytest.approx(theirs_poi["p"][0][0], abs=0.04),
+                                   pytest.approx(theirs_poi["p"][1][0], abs=0.04))
+
+
+def _iqm_column(m: np.ndarray) -> np.ndarray:
+    from rliable import metrics
+
+    return np.array([metrics.aggregate_iqm(m)])
+
+
+def _poi_column(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    from rliable import metrics
+
+    return np.array([metrics.probability_of_improvement(x, y)])
+
+
 def test_stacked_statistics_equal_rliables_own() -> None:
     from rliable import library, metrics
 
