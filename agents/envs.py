@@ -50,12 +50,10 @@ def check_env_id(env_id: str) -> str:
 
 def _constructor_parameters(env_id: str) -> Mapping[str, inspect.Parameter] | None:
     """The env constructor's parameters, or None where they cannot be read."""
-    entry = gym.spec(env_id).entry_point
-    if isinstance(entry, str):
-        module, _, attr = entry.partition(":")
-        entry = getattr(__import__(module, fromlist=[attr]), attr)
+    from tolman.registry import env_constructor
+
     try:
-        return inspect.signature(entry).parameters
+        return inspect.signature(env_constructor(env_id)).parameters
     except (TypeError, ValueError):
         return None
 

@@ -21,7 +21,7 @@ from tolman.agents.envs import check_env_id, eval_split_for
 from tolman.agents.recipes import load_recipe
 from tolman.agents.transition_points import resolve_c_points
 from tolman.gallery import env_class
-from tolman.registry import check_ids, get_spec, specs
+from tolman.registry import check_ids, env_constructor, get_spec, specs
 
 CROSS = "tolman.mazes.cross_maze:CrossMazeEnv"
 
@@ -104,6 +104,18 @@ def test_module_id_form_is_resolved_everywhere() -> None:
         check_env_id("no_such_module_xyz:User/MyMaze-v0")
     with pytest.raises(ValueError, match="--ids: unknown env id"):
         check_ids(["Nope/Nope-v0"])
+
+
+def test_env_constructor_reads_any_gymnasium_entry_point_without_building_an_env() -> None:
+    from tolman.mazes.cross_maze import CrossMazeEnv
+
+    assert env_constructor("Tolman/CrossMaze-v0") is CrossMazeEnv is env_class("Tolman/CrossMaze-v0")
+    assert env_constructor(f"{USER_MODULE}:{USER_ID}") is env_class(USER_ID)
+    assert env_constructor("CartPole-v1").__name__ == "CartPoleEnv"  # not a tolman id: still readable
+    with pytest.raises(ValueError, match="'CartPole-v1' is not registered with tolman"):
+        env_class("CartPole-v1")
+    with pytest.raises(ValueError, match="'Nope/Nope-v0' is not registered with Gymnasium"):
+        env_constructor("Nope/Nope-v0")
 
 
 def test_transition_points_come_from_the_spec() -> None:

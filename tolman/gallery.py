@@ -4,7 +4,6 @@
 from __future__ import annotations
 
 import argparse
-import importlib
 import inspect
 import re
 from collections.abc import Sequence
@@ -16,7 +15,7 @@ import numpy as np
 from tqdm import tqdm
 
 from tolman.atomic import write_bytes_atomic, write_text_atomic
-from tolman.registry import check_ids, env_ids, get_spec, specs
+from tolman.registry import check_ids, env_constructor, env_ids, get_spec, specs
 from tolman.spec import MazeSpec
 
 #: The sections every env docstring must have, in order (Gymnasium's documentation layout).
@@ -59,11 +58,9 @@ def write_png(path: Path, rgb: np.ndarray) -> Path:
 
 
 def env_class(env_id: str) -> type:
-    spec = get_spec(env_id)
-    if spec is None:
+    if get_spec(env_id) is None:
         raise ValueError(f"env {env_id!r} is not registered with tolman")
-    module, name = spec.entry_point.split(":")
-    return getattr(importlib.import_module(module), name)
+    return env_constructor(env_id)
 
 
 def _protocol_line(spec: MazeSpec) -> str:

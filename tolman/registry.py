@@ -15,8 +15,8 @@ import gymnasium as gym
 
 from tolman.spec import EvalSplit, MazeSpec, TransitionBudget
 
-__all__ = ["BUILTIN_SPECS", "check_ids", "env_ids", "get_spec", "register", "register_envs", "register_specs",
-           "resolve_env_id", "specs"]
+__all__ = ["BUILTIN_SPECS", "check_ids", "env_constructor", "env_ids", "get_spec", "register", "register_envs",
+           "register_specs", "resolve_env_id", "specs"]
 
 _MAZE_BUDGET = TransitionBudget(total_steps=10_000_000, c_points=(1_000_000, 2_000_000, 3_000_000))
 _ROOM_BUDGET = TransitionBudget(total_steps=1_000_000, c_points=(50_000, 100_000, 250_000))
@@ -132,6 +132,22 @@ def get_spec(env_id: str) -> MazeSpec | None:
     """The :class:`MazeSpec` of ``env_id`` (``module:Id`` accepted), or None for ids registered only with
     Gymnasium (e.g. test fakes)."""
     return _SPECS.get(resolve_env_id(env_id))
+
+
+def env_constructor(env_id: str) -> Any:
+    """What Gymnasium calls to build ``env_id`` (any registered id, tolman's or not): its entry point, imported
+    where it is a ``"module:attr"`` string. Reading it does not build an env.
+
+    :raises ValueError: the id is not registered with Gymnasium.
+    """
+    bare = resolve_env_id(env_id)
+    if bare not in gym.registry:
+        raise ValueError(f"env {env_id!r} is not registered with Gymnasium")
+    entry = gym.spec(bare).entry_point
+    if isinstance(entry, str):
+        module, _, attr = entry.partition(":")
+        entry = getattr(importlib.import_module(module), attr)
+    return entry
 
 
 def specs() -> list[MazeSpec]:

@@ -8,10 +8,10 @@
 #   20,000 steps and most within 500 by 200-250k (training episode length 450-470), 16 and 21 min per trial
 #   including the evaluations. At 100k neither had.
 # Whole preset, estimated from those per-trial times on 2 cores: 45 x 7.5 + 30 x 19 core-minutes / 2 = about 7.6 h;
-# measured in the laptop sweep itself (69 trials): 8.7 and 19.3 min per trial on average, so about 8.1 h. A cross-maze
+# measured in the laptop sweep itself (74 trials): 8.7 and 19.2 min per trial on average, so about 8.1 h. A cross-maze
 # run that fails takes longest (up to 28 min): each of its 12 evaluation episodes runs to the 20,000-step limit.
 description: "RoomSeen (eval RoomUnseen) x 9 schedules x 5 seeds at 150k; CrossMaze goal 2 held out x 6 schedules x 5 seeds at 250k"
-wall_time: "about 8.1 hours on 2 CPU cores, from measured per-trial wall times (8.7 min per room trial, 19.3 min per cross-maze trial on average, one per core; results/README.md)"
+wall_time: "about 8.1 hours on 2 CPU cores, from measured per-trial wall times (8.7 min per room trial, 19.2 min per cross-maze trial on average, one per core; results/README.md)"
 recipe: default
 cpus_per_trial: 1
 probes: [sharpness]                      # SAM sharpness of the final checkpoint, about 20 s per trial
