@@ -2,13 +2,12 @@
 
 from __future__ import annotations
 
-import inspect
 import multiprocessing as mp
 import os
 import signal
 import sys
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -16,6 +15,7 @@ import gymnasium as gym
 from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
 
+from tolman.registry import default_env_kwargs, env_accepts
 from tolman.spec import EvalSplit
 
 __all__ = [
@@ -46,32 +46,6 @@ def check_env_id(env_id: str) -> str:
         raise ValueError(f"unknown env {env_id!r}; known envs: {', '.join(env_ids())} (an id from your own "
                          "module is written module:Id)")
     return bare
-
-
-def _constructor_parameters(env_id: str) -> Mapping[str, inspect.Parameter] | None:
-    """The env constructor's parameters, or None where they cannot be read."""
-    from tolman.registry import env_constructor
-
-    try:
-        return inspect.signature(env_constructor(env_id)).parameters
-    except (TypeError, ValueError):
-        return None
-
-
-def env_accepts(env_id: str, kwarg: str) -> bool:
-    """Whether the env's constructor takes ``kwarg`` (test fakes have no ``shaping_gamma``)."""
-    params = _constructor_parameters(env_id)
-    if params is None:
-        return False
-    return kwarg in params or any(p.kind is inspect.Parameter.VAR_KEYWORD for p in params.values())
-
-
-def default_env_kwargs(env_id: str) -> dict[str, Any]:
-    """The kwargs an env id is made with when none are given: its constructor's defaults under the id's
-    registered kwargs (so a CrossMaze run that names no ``held_out_goal`` reads as holding out goal 2)."""
-    params = _constructor_parameters(env_id) or {}
-    defaults = {name: p.default for name, p in params.items() if p.default is not inspect.Parameter.empty}
-    return {**defaults, **(gym.spec(env_id).kwargs or {})}
 
 
 def learner_env_kwargs(env_id: str, gamma: float, *layers: dict[str, Any]) -> dict[str, Any]:

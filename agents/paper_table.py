@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from tolman.agents.leaderboard import schedule_order
+from tolman.registry import default_env_kwargs
 
 __all__ = ["COMPARISON_COLUMNS", "PAPER_BUDGET", "PAPER_ROWS", "PaperRow", "comparison", "paper_row"]
 
@@ -65,15 +66,6 @@ PAPER_ROWS: tuple[PaperRow, ...] = (
 )
 
 
-def _defaults(env: str) -> dict[str, Any]:
-    """The kwargs a ``runs.csv`` row leaves out because they are the env's defaults (``env`` names a paper row,
-    so it is a Tolman id)."""
-    import tolman  # noqa: F401  (registers the Tolman/* ids)
-    from tolman.agents.envs import default_env_kwargs  # lazy: a leaderboard without a paper row needs no SB3
-
-    return default_env_kwargs(env)
-
-
 def paper_row(env: str, kwargs: str | Mapping[str, Any], split: str) -> PaperRow | None:
     """The paper's row for a leaderboard section (``runs.csv``'s env, kwargs JSON and split), or None.
 
@@ -82,7 +74,7 @@ def paper_row(env: str, kwargs: str | Mapping[str, Any], split: str) -> PaperRow
     """
     given = json.loads(kwargs) if isinstance(kwargs, str) and kwargs else dict(kwargs or {})
     rows = [row for row in PAPER_ROWS if row.env == env and row.split == split]
-    defaults = _defaults(env) if rows else {}
+    defaults = default_env_kwargs(env) if rows else {}  # a paper row names a Tolman id
     for row in rows:
         if {**defaults, **given} == {**defaults, **row.kwargs}:
             return row

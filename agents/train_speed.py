@@ -9,6 +9,8 @@ class (:meth:`~tolman.agents.recipes.Recipe.algo_class`) and its torch threads p
 * ``chunks:L:K`` / ``envs:K``: shuffled whole-sequence minibatches (:mod:`tolman.agents.sequence_buffer`),
   ``K`` per epoch, instead of the recipe's ``batch_size``;
 * ``rollout``: sb3-contrib's whole-rollout batch (``batch_size: rollout``) instead of the recipe's ``minibatch``;
+* ``rnd``: the ``rnd`` schedule's Random Network Distillation bonus (the recipe's ``rnd`` settings), wrapped and
+  trained as the trainer does (:func:`~tolman.agents.train.build_vec_env_stack`), so its row is the cost of RND;
 
 joined with ``+`` (``rollout+threads:1`` is the learner before issue 12).
 """
@@ -29,10 +31,14 @@ from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
 
 from tolman.agents.envs import cpu_count, learner_env_kwargs, make_vec_env
 from tolman.agents.recipes import ROLLOUT_BATCH, Recipe, load_recipe
+from tolman.agents.rnd import RNDCallback, RNDRewardWrapper
 from tolman.agents.sequence_buffer import MinibatchSpec
 from tolman.agents.threads import ThreadSwitch
 
-__all__ = ["TrainSpeed", "ZeroCostEnv", "apply_variant", "measure_train_speed", "summarise"]
+__all__ = ["RND", "TrainSpeed", "ZeroCostEnv", "apply_variant", "measure_train_speed", "summarise"]
+
+#: The variant that adds the ``rnd`` schedule's exploration bonus.
+RND = "rnd"
 
 
 class ZeroCostEnv(gym.Env):
@@ -159,10 +165,16 @@ def apply_variant(recipe: Recipe, variant: str) -> Recipe:
         elif name == ROLLOUT_BATCH and not arg:
             hyperparams["batch_size"] = ROLLOUT_BATCH
             recipe = dataclasses.replace(recipe, minibatch=None, hyperparams=hyperparams)
+        elif name == RND and not arg:
+            pass  # not a recipe change: measure_train_speed wraps the envs
         else:
             raise ValueError(f"unknown variant {part!r}; known: threads:N, threads:all, threads:auto, "
-                             f"chunks:LENGTH:COUNT, envs:COUNT, {ROLLOUT_BATCH}")
+                             f"chunks:LENGTH:COUNT, envs:COUNT, {ROLLOUT_BATCH}, {RND}")
     return recipe
+
+
+def _has_rnd(variant: str) -> bool:
+    return RND in variant.split("+")
 
 
 def _int_arg(text: str, part: str) -> int:
@@ -195,13 +207,17 @@ def measure_train_speed(
     else:
         venv = make_vec_env(env_id, kwargs, n, vec_env="subproc")
         obs = _obs_label(venv.observation_space)
+    hooks: list[BaseCallback] = [threads]
     try:
+        if _has_rnd(variant):
+            venv = RNDRewardWrapper(venv, seed=seed, **dict(recipe.rnd))
+            hooks.append(RNDCallback(venv))
         model = recipe.algo_class()(recipe.policy, venv, seed=seed, device="cpu", verbose=0,
                                     policy_kwargs=recipe.resolved_policy_kwargs(), **learner_kwargs)
         rollout = model.n_steps * n
         timed = max(1, -(-steps // rollout)) * rollout
         timer = _Timer()
-        model.learn(total_timesteps=timed + rollout, callback=CallbackList([threads, timer]))
+        model.learn(total_timesteps=timed + rollout, callback=CallbackList([*hooks, timer]))
     finally:
         venv.close()
     return TrainSpeed(env_id, recipe_name, "ceiling" if zero_cost else "end_to_end", round_index, n, obs,

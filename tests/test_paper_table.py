@@ -3,15 +3,16 @@
 from __future__ import annotations
 
 import re
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
 from test_leaderboard import board_grid, fake_run, read_csv
 
-from tolman.agents.envs import default_env_kwargs
 from tolman.agents.paper_table import PAPER_ROWS, comparison, paper_row
 from tolman.cli import main as cli_main
-from tolman.registry import env_ids
+from tolman.registry import default_env_kwargs, env_ids
 
 PAPER_TEXT = Path(__file__).resolve().parents[2] / "shared" / "seed" / "000_317726f60c1aa0d9.txt"
 
@@ -57,6 +58,15 @@ def test_default_kwargs_come_from_the_env_constructor() -> None:
     # The matching above relies on these, read from the code rather than restated.
     assert default_env_kwargs("Tolman/CrossMaze-v0")["held_out_goal"] == 2
     assert default_env_kwargs("Tolman/RoomUnseen-v0")["wall_set"] == "unseen"  # the id's kwargs win
+
+
+def test_matching_a_paper_row_needs_neither_torch_nor_sb3() -> None:
+    # The leaderboard reads CSVs; matching its sections to the paper must not pay for the learner's imports.
+    code = ("import sys; from tolman.agents.paper_table import paper_row; "
+            "assert paper_row('Tolman/CrossMaze-v0', '{}', 'eval/all').task == 'Cross Maze 2'; "
+            "print(sorted(m for m in ('torch', 'stable_baselines3', 'sb3_contrib') if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "[]"
 
 
 def test_comparison_is_in_percent_and_keeps_either_sides_schedules(tmp_path: Path) -> None:

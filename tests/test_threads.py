@@ -180,11 +180,27 @@ def test_bench_variants_change_one_thing() -> None:
     assert {k: v for k, v in stock.hyperparams.items() if k != "batch_size"} == chunks.hyperparams
     assert apply_variant(chunks, "rollout").hyperparams == stock.hyperparams
     assert apply_variant(default, "envs:4").minibatch == {"sequences": "envs", "count": 4}
+    assert apply_variant(default, "rnd") == default  # not a recipe change: the measurement wraps the envs
+
+
+def test_bench_rnd_variant_trains_the_bonus_as_the_trainer_does(monkeypatch: pytest.MonkeyPatch) -> None:
+    from tolman.agents.rnd import RNDRewardWrapper
+    from tolman.agents.train_speed import measure_train_speed
+
+    updates: list[float] = []
+    real_update = RNDRewardWrapper.update
+    monkeypatch.setattr(RNDRewardWrapper, "update", lambda self: updates.append(real_update(self)) or updates[-1])
+    plain = measure_train_speed("Tolman/RoomSeen-v0", "default", 64, n_envs=2, zero_cost=True)
+    assert updates == [] and plain.variant == ""
+    row = measure_train_speed("Tolman/RoomSeen-v0", "default", 64, n_envs=2, zero_cost=True, variant="rnd")
+    assert row.variant == "rnd" and row.steps > 0
+    assert len(updates) == row.steps // (2 * 128) + 1  # one predictor update per rollout, the warm-up's included
 
 
 @pytest.mark.parametrize(("variant", "match"), [
     ("threads:0", r"threads\.update"), ("threads", "unknown variant"), ("chunks:32", "chunks:LENGTH:COUNT"),
     ("chunks:a:4", "not an int"), ("envs:0", r"minibatch\.count"), ("rollout:2", "unknown variant"),
+    ("rnd:2", "unknown variant"),
 ])
 def test_bad_bench_variants_rejected(variant: str, match: str) -> None:
     from tolman.agents.train_speed import apply_variant

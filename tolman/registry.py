@@ -8,15 +8,16 @@ in the user's own module (README, *Extending*); ``module:Id`` ids import that mo
 from __future__ import annotations
 
 import importlib
-from collections.abc import Iterable
+import inspect
+from collections.abc import Iterable, Mapping
 from typing import Any
 
 import gymnasium as gym
 
 from tolman.spec import EvalSplit, MazeSpec, TransitionBudget
 
-__all__ = ["BUILTIN_SPECS", "check_ids", "env_constructor", "env_ids", "get_spec", "register", "register_envs",
-           "register_specs", "resolve_env_id", "specs"]
+__all__ = ["BUILTIN_SPECS", "check_ids", "default_env_kwargs", "env_accepts", "env_constructor", "env_ids", "get_spec",
+           "register", "register_envs", "register_specs", "resolve_env_id", "specs"]
 
 _MAZE_BUDGET = TransitionBudget(total_steps=10_000_000, c_points=(1_000_000, 2_000_000, 3_000_000))
 _ROOM_BUDGET = TransitionBudget(total_steps=1_000_000, c_points=(50_000, 100_000, 250_000))
@@ -148,6 +149,30 @@ def env_constructor(env_id: str) -> Any:
         module, _, attr = entry.partition(":")
         entry = getattr(importlib.import_module(module), attr)
     return entry
+
+
+def _constructor_parameters(env_id: str) -> Mapping[str, inspect.Parameter] | None:
+    """The env constructor's parameters, or None where they cannot be read."""
+    try:
+        return inspect.signature(env_constructor(env_id)).parameters
+    except (TypeError, ValueError):
+        return None
+
+
+def env_accepts(env_id: str, kwarg: str) -> bool:
+    """Whether the env's constructor takes ``kwarg`` (test fakes have no ``shaping_gamma``)."""
+    params = _constructor_parameters(env_id)
+    if params is None:
+        return False
+    return kwarg in params or any(p.kind is inspect.Parameter.VAR_KEYWORD for p in params.values())
+
+
+def default_env_kwargs(env_id: str) -> dict[str, Any]:
+    """The kwargs an env id is made with when none are given: its constructor's defaults under the id's
+    registered kwargs (so a CrossMaze run that names no ``held_out_goal`` reads as holding out goal 2)."""
+    params = _constructor_parameters(env_id) or {}
+    defaults = {name: p.default for name, p in params.items() if p.default is not inspect.Parameter.empty}
+    return {**defaults, **(gym.spec(resolve_env_id(env_id)).kwargs or {})}
 
 
 def specs() -> list[MazeSpec]:
