@@ -74,10 +74,12 @@ def markdown(board_rows: Sequence[Mapping[str, Any]], poi_rows: Sequence[Mapping
              note: str = "") -> str:
     """Per (env, kwargs, split, recipe): one table of IQM [95 % CI] per schedule and metric, then the probability
     of improvement of each S2D variant over each other schedule."""
-    lines = ["# Leaderboard", "", "IQM over complete runs with its 95 % stratified-bootstrap CI (rliable); *n* is the "
-             "number of complete runs, *+k* incomplete runs left out. Metrics are the final evaluation's on the split "
-             "and goal group of each section's title (the held-out goal where an env has one, unless `--goal` picks "
-             "another); `success_auc` is the mean success over training; lengths are in steps (lower is better).",
+    lines = ["# Leaderboard", "",
+             "IQM over complete runs with its 95 % stratified-bootstrap CI (rliable's statistics; a cell's CI depends "
+             "only on its own runs); *n* is the number of complete runs, *+k* incomplete runs left out. Metrics are "
+             "the final evaluation's on the split and goal group of each section's title (the held-out goal where an "
+             "env has one, unless `--goal` picks another); `success_auc` is the mean success over training; lengths "
+             "are in steps (lower is better).",
              ""]
     if note:
         lines += [note, ""]
