@@ -173,10 +173,6 @@ def apply_variant(recipe: Recipe, variant: str) -> Recipe:
     return recipe
 
 
-def _has_rnd(variant: str) -> bool:
-    return RND in variant.split("+")
-
-
 def _int_arg(text: str, part: str) -> int:
     try:
         return int(text)
@@ -209,7 +205,7 @@ def measure_train_speed(
         obs = _obs_label(venv.observation_space)
     hooks: list[BaseCallback] = [threads]
     try:
-        if _has_rnd(variant):
+        if RND in variant.split("+"):  # apply_variant has validated the parts
             venv = RNDRewardWrapper(venv, seed=seed, **dict(recipe.rnd))
             hooks.append(RNDCallback(venv))
         model = recipe.algo_class()(recipe.policy, venv, seed=seed, device="cpu", verbose=0,

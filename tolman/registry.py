@@ -152,9 +152,13 @@ def env_constructor(env_id: str) -> Any:
 
 
 def _constructor_parameters(env_id: str) -> Mapping[str, inspect.Parameter] | None:
-    """The env constructor's parameters, or None where they cannot be read."""
+    """The env constructor's parameters, or None where they cannot be read.
+
+    :raises ValueError: the id is not registered (only the signature's own failures mean None).
+    """
+    constructor = env_constructor(env_id)
     try:
-        return inspect.signature(env_constructor(env_id)).parameters
+        return inspect.signature(constructor).parameters
     except (TypeError, ValueError):
         return None
 
