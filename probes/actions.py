@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from tolman.agents.runfiles import atomic_write_csv
+from tolman.agents.rundir.files import atomic_write_csv
 from tolman.maze_env import TolmanEnv
 from tolman.probes.loader import ProbeRun
 from tolman.probes.metrics import action_frequency

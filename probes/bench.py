@@ -56,9 +56,9 @@ def _make_run(root: Path, n_checkpoints: int, steps: int, seed: int) -> tuple[Pa
     from sb3_contrib import RecurrentPPO
     from stable_baselines3.common.vec_env import DummyVecEnv
 
-    from tolman.agents.checkpoints import save_checkpoint
-    from tolman.agents.recipes import load_recipe
-    from tolman.agents.runfiles import atomic_write_json
+    from tolman.agents.rundir.checkpoints import save_checkpoint
+    from tolman.agents.rundir.files import atomic_write_json
+    from tolman.agents.train.recipes import load_recipe
 
     recipe = load_recipe("default", ENV_ID)
     kwargs = {**recipe.env_kwargs, "max_episode_steps": steps}
@@ -140,7 +140,7 @@ def measure_rnn_distance_speed(n_checkpoints: int = 20, steps: int = 3000, basel
 
 
 def _run(args: argparse.Namespace) -> int:
-    from tolman.agents.runfiles import atomic_write_csv
+    from tolman.agents.rundir.files import atomic_write_csv
 
     for name in ("checkpoints", "steps", "baseline_checkpoints", "torch_threads"):
         if getattr(args, name) < 1:

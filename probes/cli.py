@@ -31,7 +31,8 @@ def _runs(args: argparse.Namespace) -> list[ProbeRun]:
 
     if args.torch_threads < 1:
         raise ValueError(f"--torch-threads must be >= 1, got {args.torch_threads}")
-    # One intra-op thread: on a small shared CPU more threads spin against each other (agents/train.py measured it).
+    # One intra-op thread: on a small shared CPU more threads spin against each other (measured: see
+    # TrainConfig.torch_threads).
     torch.set_num_threads(args.torch_threads)
     return [load_run(d) for d in args.run_dirs]
 

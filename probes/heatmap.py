@@ -28,7 +28,7 @@ from typing import Any
 
 import numpy as np
 
-from tolman.agents.runfiles import atomic_write_csv
+from tolman.agents.rundir.files import atomic_write_csv
 from tolman.atomic import write_bytes_atomic
 from tolman.probes.loader import ProbeRun
 from tolman.probes.plots import colours, mark_transitions, panel_title, plt, save_figure

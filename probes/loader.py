@@ -33,14 +33,14 @@ from stable_baselines3.common.vec_env import VecTransposeImage
 from tqdm import tqdm
 
 import tolman  # noqa: F401  (registers the Tolman/* ids)
-from tolman.agents.checkpoints import list_checkpoints
+from tolman.agents.rundir.checkpoints import list_checkpoints
 
 __all__ = ["Agent", "CheckpointError", "ProbeRun", "Transition", "learner_observation_space", "load_run"]
 
 _NAME = re.compile(r"^step_(\d+)\.zip$")
 #: Members every SB3 model zip has; a zip without them is not a checkpoint.
 _REQUIRED = ("data", "policy.pth")
-#: VecNormalize statistics saved inside a checkpoint by ``tolman train`` (see ``agents/checkpoints.py``).
+#: VecNormalize statistics saved inside a checkpoint by ``tolman train`` (see ``agents/rundir/checkpoints.py``).
 _VECNORM = "tolman_vecnormalize.pkl"
 
 

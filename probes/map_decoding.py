@@ -23,7 +23,7 @@ from typing import Any
 
 import torch
 
-from tolman.agents.runfiles import atomic_write_csv
+from tolman.agents.rundir.files import atomic_write_csv
 from tolman.probes.loader import Agent, ProbeRun
 from tolman.probes.metrics import decode
 from tolman.probes.plots import colours, mark_transitions, plt, save_figure

@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from tolman.agents.runfiles import atomic_write_csv, atomic_write_json
+from tolman.agents.rundir.files import atomic_write_csv, atomic_write_json
 from tolman.atomic import write_bytes_atomic
 from tolman.probes.loader import ProbeRun
 from tolman.probes.metrics import mean_pairwise_distance

@@ -12,7 +12,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from tolman.agents.runfiles import atomic_write_csv
+from tolman.agents.rundir.files import atomic_write_csv
 from tolman.probes.defaults import RHO
 from tolman.probes.loader import ProbeRun
 from tolman.probes.plots import colours, mark_transitions, plt, save_figure

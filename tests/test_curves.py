@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from tolman.agents.curves import load_run, summarise_curves
+from tolman.agents.leaderboard.curves import load_run, summarise_curves
 from tolman.cli import main as cli_main
 
 
@@ -164,7 +164,7 @@ def test_cli_rejects_a_rate_reference_out_of_range_and_runs_without_the_metric(
 
 
 def test_legend_shows_recipe_files_by_name_unless_names_collide() -> None:
-    from tolman.agents.curves import _legend_labels
+    from tolman.agents.leaderboard.curves import _legend_labels
 
     assert _legend_labels(["default", "results/t/a.yaml", "x/b.yml"]) == {
         "default": "default", "results/t/a.yaml": "a", "x/b.yml": "b"}

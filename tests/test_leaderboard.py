@@ -14,14 +14,14 @@ from typing import Any
 import numpy as np
 import pytest
 
-from tolman.agents.leaderboard import build_board, code_version, collect, variant_kwargs
-from tolman.agents.leaderboard_stats import (
+from tolman.agents.leaderboard.stats import (
     iqm,
     iqm_estimates,
     performance_profiles,
     poi_estimates,
     probability_of_improvement,
 )
+from tolman.agents.leaderboard.tables import build_board, code_version, collect, variant_kwargs
 from tolman.cli import main as cli_main
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -158,7 +158,7 @@ def _poi_column(x: np.ndarray, y: np.ndarray) -> np.ndarray:
 def test_stacked_statistics_equal_rliables_own() -> None:
     from rliable import library, metrics
 
-    from tolman.agents.leaderboard_stats import _column_iqm, _column_poi
+    from tolman.agents.leaderboard.stats import _column_iqm, _column_poi
 
     rng = np.random.default_rng(1)
     for n in (1, 2, 3, 4, 5, 8, 11):
@@ -346,14 +346,14 @@ def test_bad_leaderboard_input_is_one_line_exit_2(tmp_path: Path, capsys: pytest
 
 
 def test_curve_axes_label_steps_in_k_and_m() -> None:
-    from tolman.agents.axis_format import steps_label
+    from tolman.agents.leaderboard.axis_format import steps_label
 
     assert [steps_label(v) for v in (0, 500, 20_000, 150_000, 2_500_000, 10_000_000)] == [
         "0", "500", "20k", "150k", "2.5M", "10M"]
 
 
 def test_wall_time_sums_the_sessions_and_is_empty_when_one_end_is_unknown() -> None:
-    from tolman.agents.leaderboard import _wall_s
+    from tolman.agents.leaderboard.tables import _wall_s
 
     two = {"sessions": [{"started_at": "2026-12-16T08:00:00+00:00", "updated_at": "2026-12-16T08:05:00+00:00"},
                         {"started_at": "2026-12-16T09:00:00+00:00", "updated_at": "2026-12-16T09:01:30+00:00"}]}

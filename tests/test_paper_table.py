@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 from test_leaderboard import board_grid, fake_run, read_csv
 
-from tolman.agents.paper_table import PAPER_ROWS, comparison, paper_row
+from tolman.agents.leaderboard.paper_table import PAPER_ROWS, comparison, paper_row
 from tolman.cli import main as cli_main
 from tolman.registry import default_env_kwargs, env_ids
 
@@ -62,7 +62,7 @@ def test_default_kwargs_come_from_the_env_constructor() -> None:
 
 def test_matching_a_paper_row_needs_neither_torch_nor_sb3() -> None:
     # The leaderboard reads CSVs; matching its sections to the paper must not pay for the learner's imports.
-    code = ("import sys; from tolman.agents.paper_table import paper_row; "
+    code = ("import sys; from tolman.agents.leaderboard.paper_table import paper_row; "
             "assert paper_row('Tolman/CrossMaze-v0', '{}', 'eval/all').task == 'Cross Maze 2'; "
             "print(sorted(m for m in ('torch', 'stable_baselines3', 'sb3_contrib') if m in sys.modules))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout

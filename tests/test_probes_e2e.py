@@ -30,7 +30,7 @@ RECIPE = """
   batch_size: 128
   n_epochs: 1
   policy_kwargs:
-    features_extractor_class: tolman.agents.networks:CompactCNN
+    features_extractor_class: tolman.agents.learners.networks:CompactCNN
     features_extractor_kwargs: {features_dim: 16, convs: [[8, 3, 2], [8, 3, 2]]}
     lstm_hidden_size: 16
     shared_lstm: false

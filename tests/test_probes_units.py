@@ -17,7 +17,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv
 from torch import nn
 
 import tolman  # noqa: F401  (registers the ids)
-from tolman.agents.networks import CompactCNN
+from tolman.agents.learners.networks import CompactCNN
 from tolman.layout import load_layout
 from tolman.probes.directions import ParameterSpace, filter_normalize, parameters, random_directions
 from tolman.probes.heatmap import arm_axes, first_arm, most_frequent_path

@@ -15,9 +15,9 @@ from conftest import drive
 from gymnasium import spaces
 
 import tolman  # noqa: F401  (registers the ids)
-from tolman.agents.evaluation import EVAL_COLUMNS, HeldOutEvaluator, eval_protocol
-from tolman.agents.manifest import SWITCH_RULE
 from tolman.agents.train import TrainConfig, train
+from tolman.agents.train.evaluation import EVAL_COLUMNS, HeldOutEvaluator, eval_protocol
+from tolman.agents.train.manifest import SWITCH_RULE
 from tolman.bench import horizon_limits, measure_horizon, random_walk
 from tolman.cli import main as cli_main
 from tolman.registry import get_spec

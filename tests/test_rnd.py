@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from stable_baselines3.common.vec_env import DummyVecEnv
 
-from tolman.agents.rnd import RNDRewardWrapper
+from tolman.agents.learners.rnd import RNDRewardWrapper
 
 LENGTH = 3
 

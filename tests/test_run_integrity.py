@@ -23,8 +23,8 @@ from conftest import FAKE_LSTM_RECIPE
 from stable_baselines3.common.callbacks import BaseCallback
 
 import tolman  # noqa: F401  (registers the Tolman/* ids)
-from tolman.agents.checkpoints import find_valid_checkpoint, list_checkpoints
-from tolman.agents.run_lock import LOCK_NAME, RunDirLocked, lock_holder, run_dir_lock
+from tolman.agents.rundir.checkpoints import find_valid_checkpoint, list_checkpoints
+from tolman.agents.rundir.lock import LOCK_NAME, RunDirLocked, lock_holder, run_dir_lock
 from tolman.agents.train import TrainConfig, train
 from tolman.cli import main as cli_main
 
@@ -46,7 +46,7 @@ if {FAKE!r} not in gym.registry:
     gym.register({FAKE!r}, entry_point="tolman.testing:FakeMazeEnv")
 if __name__ == "__main__":
     from tolman.cli import main
-    import tolman.agents.train  # imported before the start line, so that the racers meet at the lock
+    import tolman.agents.train.trainer  # imported before the start line, so that the racers meet at the lock
     go = os.environ.get("GO")
     if go:
         Path(f"{{go}}.{{os.getpid()}}.ready").touch()
@@ -192,7 +192,7 @@ def test_lock_is_exclusive_names_the_holder_and_dies_with_it(tmp_path: Path) -> 
     with run_dir_lock(run_dir):  # released on exit
         pass
     # A holder that dies without unlocking (SIGKILL) frees the RUN_DIR: the kernel drops the lock.
-    holder = subprocess.Popen([sys.executable, "-c", "import sys, time; from tolman.agents.run_lock import "
+    holder = subprocess.Popen([sys.executable, "-c", "import sys, time; from tolman.agents.rundir.lock import "
                                f"run_dir_lock\nwith run_dir_lock({str(run_dir)!r}):\n print('held', flush=True)\n"
                                " time.sleep(60)"], stdout=subprocess.PIPE, text=True)
     try:
@@ -409,7 +409,7 @@ def test_cli_resume_with_other_env_kwargs_is_one_line_exit_2(tmp_path: Path, rec
 def test_env_kwargs_compare_as_the_manifest_stores_them(tmp_path: Path) -> None:
     import numpy as np
 
-    from tolman.agents.resume import _check_same_env_kwargs
+    from tolman.agents.train.resume import _check_same_env_kwargs
 
     old = {"env": {"kwargs": {"shaping_gamma": 0.5, "max_episode_steps": 50, "episode_length": [5, 30]}}}
     same = {"shaping_gamma": np.float32(0.5), "max_episode_steps": np.int64(50), "episode_length": (5, 30)}
@@ -422,7 +422,7 @@ def test_git_info_counts_only_code_changes_as_dirty(tmp_path: Path) -> None:
     """A README or results edit while a sweep starts trials changes nothing a trial computes, so it must not mark
     the run dirty (the leaderboard refuses to pool dirty runs with clean ones); a change under a code path must,
     and names the file."""
-    from tolman.agents.git_state import git_info
+    from tolman.agents.rundir.git_state import git_info
 
     def git(*args: str) -> None:
         subprocess.run(["git", "-C", str(tmp_path), *args], check=True, capture_output=True)

@@ -16,8 +16,8 @@ from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from stable_baselines3.common.logger import KVWriter, Logger
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv
 
-from tolman.agents.schedule_callback import RewardScheduleCallback
-from tolman.agents.transition_points import resolve_c_points, schedule_for_env
+from tolman.agents.train.schedule_callback import RewardScheduleCallback
+from tolman.agents.train.transition_points import resolve_c_points, schedule_for_env
 from tolman.registry import get_spec
 from tolman.schedules import BUILTIN_SCHEDULES, STAGE_MODES, Schedule, parse_schedule, parse_steps
 from tolman.testing import FakeMazeEnv

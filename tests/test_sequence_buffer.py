@@ -1,4 +1,5 @@
-"""Shuffled whole-sequence minibatches (agents/sequence_buffer.py, agents/sequence_ppo.py, the recipe key).
+"""Shuffled whole-sequence minibatches (agents/learners/sequence_buffer.py,
+agents/learners/sequence_ppo.py, the recipe key).
 
 Sampler: every valid step once per epoch, stored initial LSTM states, no loss on padding, resets at episode
 starts inside a chunk, seeded orders. Equivalence: one minibatch of whole env sequences trains exactly as stock
@@ -20,14 +21,14 @@ from sb3_contrib.common.recurrent.type_aliases import RNNStates
 from stable_baselines3.common.logger import configure
 from stable_baselines3.common.vec_env import DummyVecEnv
 
-from tolman.agents.recipes import load_recipe
-from tolman.agents.sequence_buffer import (
+from tolman.agents.learners.sequence_buffer import (
     MinibatchSpec,
     SequenceDictRolloutBuffer,
     SequenceRolloutBuffer,
     SequenceSampler,
 )
-from tolman.agents.sequence_ppo import SequencePPO, lstm_over_pieces
+from tolman.agents.learners.sequence_ppo import SequencePPO, lstm_over_pieces
+from tolman.agents.train.recipes import load_recipe
 from tolman.testing import FakeMazeEnv
 
 N_STEPS, N_ENVS = 16, 3

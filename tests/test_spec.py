@@ -17,9 +17,9 @@ from conftest import ENV_IDS, USER_DIR, USER_ID, USER_MODULE
 
 import tolman
 from tolman import EvalSplit, TransitionBudget
-from tolman.agents.envs import check_env_id, eval_split_for
-from tolman.agents.recipes import load_recipe
-from tolman.agents.transition_points import resolve_c_points
+from tolman.agents.train.envs import check_env_id, eval_split_for
+from tolman.agents.train.recipes import load_recipe
+from tolman.agents.train.transition_points import resolve_c_points
 from tolman.gallery import env_class
 from tolman.registry import check_ids, env_constructor, get_spec, specs
 

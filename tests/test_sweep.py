@@ -20,9 +20,10 @@ from typing import Any
 import pytest
 from conftest import FAKE_LSTM_RECIPE
 
-from tolman.agents.executors import LocalExecutor, make_executor
-from tolman.agents.run_lock import run_dir_lock
-from tolman.agents.sweep import (
+from tolman.agents.rundir.lock import run_dir_lock
+from tolman.agents.sweep.claims import affinity, claim_cpus, claim_trial, holder
+from tolman.agents.sweep.executors import LocalExecutor, make_executor
+from tolman.agents.sweep.grid import (
     Group,
     Trial,
     expand,
@@ -34,9 +35,8 @@ from tolman.agents.sweep import (
     trial_name,
     validate,
 )
-from tolman.agents.sweep_claims import affinity, claim_cpus, claim_trial, holder
-from tolman.agents.sweep_runner import plan, run_sweep
-from tolman.agents.sweep_worker import result_path
+from tolman.agents.sweep.runner import plan, run_sweep
+from tolman.agents.sweep.worker import result_path
 from tolman.cli import main as cli_main
 from tolman.schedules import BUILTIN_SCHEDULES
 
@@ -407,7 +407,7 @@ def test_ray_sweep_on_a_local_ray_instance(tmp_path: Path, fake_dir: Path) -> No
         if os.environ.get("CI"):
             raise  # CI installs the ray extra: a missing Ray there is a broken install, not a skip
         pytest.skip("Ray is not installed (pip install -e '.[ray]')")
-    from tolman.agents.executors import RayExecutor
+    from tolman.agents.sweep.executors import RayExecutor
 
     out = tmp_path / "sweep"
     trials = fake_trials(fake_dir, "sparse,dense", "0-1", 128)
@@ -562,7 +562,7 @@ def test_preset_and_flag_probes_reach_the_trials(tmp_path: Path) -> None:
 
 
 def test_eta_counts_time_from_the_first_training_trial_not_the_probing() -> None:
-    from tolman.agents.sweep_runner import PlannedTrial, _Eta
+    from tolman.agents.sweep.runner import PlannedTrial, _Eta
 
     probed, new = (Trial("Tolman/RoomSeen-v0", {}, s, 0, 320) for s in ("sparse", "dense"))
     eta = _Eta([PlannedTrial(probed, "probe", 320), PlannedTrial(new, "new", 0)])

@@ -1,4 +1,4 @@
-"""Torch threads per phase (agents/threads.py): what runs during rollouts and updates is what the manifest gets,
+"""Torch threads per phase (agents/train/threads.py): what runs during rollouts and updates is what the manifest gets,
 and ``auto`` settles on the faster update count (timed with a fake clock: no timed tests)."""
 
 from __future__ import annotations
@@ -13,11 +13,11 @@ from sb3_contrib import RecurrentPPO
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from stable_baselines3.common.vec_env import DummyVecEnv
 
-from tolman.agents import threads as threads_module
-from tolman.agents.envs import cpu_count
-from tolman.agents.recipes import load_recipe
-from tolman.agents.sequence_ppo import SequencePPO
-from tolman.agents.threads import ThreadSwitch, resolve_threads
+from tolman.agents.learners.sequence_ppo import SequencePPO
+from tolman.agents.train import threads as threads_module
+from tolman.agents.train.envs import cpu_count
+from tolman.agents.train.recipes import load_recipe
+from tolman.agents.train.threads import ThreadSwitch, resolve_threads
 from tolman.testing import FakeMazeEnv
 
 
@@ -164,7 +164,7 @@ def test_bad_recipe_threads_rejected(tmp_path: Path, extra: str, match: str) -> 
 
 
 def test_bench_variants_change_one_thing() -> None:
-    from tolman.agents.train_speed import apply_variant
+    from tolman.agents.bench.train import apply_variant
 
     default = load_recipe("default", "Tolman/RoomSeen-v0")
     assert apply_variant(default, "") == default
@@ -184,8 +184,8 @@ def test_bench_variants_change_one_thing() -> None:
 
 
 def test_bench_rnd_variant_trains_the_bonus_as_the_trainer_does(monkeypatch: pytest.MonkeyPatch) -> None:
-    from tolman.agents.rnd import RNDRewardWrapper
-    from tolman.agents.train_speed import measure_train_speed
+    from tolman.agents.bench.train import measure_train_speed
+    from tolman.agents.learners.rnd import RNDRewardWrapper
 
     updates: list[float] = []
     real_update = RNDRewardWrapper.update
@@ -203,7 +203,7 @@ def test_bench_rnd_variant_trains_the_bonus_as_the_trainer_does(monkeypatch: pyt
     ("rnd:2", "unknown variant"),
 ])
 def test_bad_bench_variants_rejected(variant: str, match: str) -> None:
-    from tolman.agents.train_speed import apply_variant
+    from tolman.agents.bench.train import apply_variant
 
     with pytest.raises(ValueError, match=match):
         apply_variant(load_recipe("default", "Tolman/RoomSeen-v0"), variant)

@@ -19,10 +19,11 @@ from conftest import FAKE_LSTM_RECIPE
 from stable_baselines3.common.callbacks import BaseCallback
 
 import tolman  # noqa: F401  (registers the Tolman/* ids)
-from tolman.agents.checkpoints import find_valid_checkpoint, list_checkpoints
-from tolman.agents.envs import UnshapedMonitor
-from tolman.agents.train import EVAL_COLUMNS, TrainConfig, train
-from tolman.agents.transition_points import schedule_for_env
+from tolman.agents.rundir.checkpoints import find_valid_checkpoint, list_checkpoints
+from tolman.agents.train import TrainConfig, train
+from tolman.agents.train.envs import UnshapedMonitor
+from tolman.agents.train.evaluation import EVAL_COLUMNS
+from tolman.agents.train.transition_points import schedule_for_env
 from tolman.cli import main as cli_main
 from tolman.schedules import parse_schedule
 
@@ -41,7 +42,7 @@ TINY_RECIPE = """
   batch_size: 64
   n_epochs: 1
   policy_kwargs:
-    features_extractor_class: tolman.agents.networks:CompactCNN
+    features_extractor_class: tolman.agents.learners.networks:CompactCNN
     features_extractor_kwargs: {{features_dim: 16, convs: [[8, 3, 2], [8, 3, 2]]}}
     lstm_hidden_size: 16
     shared_lstm: true
@@ -459,7 +460,7 @@ def test_bad_train_input_is_one_line_exit_2(argv: list[str], needle: str, tmp_pa
 
 
 def test_bad_recipe_keys_rejected(tmp_path: Path) -> None:
-    from tolman.agents.recipes import load_recipe
+    from tolman.agents.train.recipes import load_recipe
 
     bad = tmp_path / "bad.yaml"
     bad.write_text('"*": {policy: MlpLstmPolicy, n_stepz: 5}\n')
@@ -487,7 +488,7 @@ def test_rollout_batch_is_the_whole_rollout_at_any_n_envs(tmp_path: Path, n_envs
 def test_rollout_batch_without_n_steps_uses_the_learners_default(tmp_path: Path) -> None:
     from sb3_contrib import RecurrentPPO
 
-    from tolman.agents.recipes import load_recipe
+    from tolman.agents.train.recipes import load_recipe
 
     path = tmp_path / "r.yaml"
     path.write_text('"*": {policy: MlpLstmPolicy, batch_size: rollout}\n')
@@ -498,7 +499,7 @@ def test_rollout_batch_without_n_steps_uses_the_learners_default(tmp_path: Path)
 
 @pytest.mark.parametrize("batch", ["all", 1, 0, -4, 2.5, True])
 def test_bad_batch_size_rejected(tmp_path: Path, batch: object) -> None:
-    from tolman.agents.recipes import load_recipe
+    from tolman.agents.train.recipes import load_recipe
 
     bad = tmp_path / "bad.yaml"
     bad.write_text(f'"*": {{policy: MlpLstmPolicy, batch_size: {json.dumps(batch)}}}\n')
@@ -592,7 +593,7 @@ def test_sequence_minibatch_recipe_trains_resumes_and_records_threads(tmp_path: 
     m = manifest(out)
     assert m["recipe"]["minibatch"] == {"sequences": "chunks", "length": 8, "count": 2}
     assert m["threads"]["rollout_threads"] == 1 and m["threads"]["update_threads"] == 1
-    from tolman.agents.sequence_ppo import SequencePPO
+    from tolman.agents.learners.sequence_ppo import SequencePPO
 
     newest = list_checkpoints(out)[-1][1]
     assert SequencePPO.load(newest).minibatch["count"] == 2

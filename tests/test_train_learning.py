@@ -22,8 +22,8 @@ from sb3_contrib import RecurrentPPO
 from stable_baselines3.common.vec_env import DummyVecEnv
 
 import tolman  # noqa: F401
-from tolman.agents.callbacks import evaluate
 from tolman.agents.train import TrainConfig, train
+from tolman.agents.train.callbacks import evaluate
 
 ENV = "Tolman/RoomSeen-v0"
 BUDGET = 150_000

@@ -25,9 +25,9 @@ from tolman.validation import positive_int
 
 #: Other benches, as (module, function taking the ``bench`` subparsers): they live next to what they measure.
 BENCHES: tuple[tuple[str, str], ...] = (
-    ("tolman.agents.bench_train", "add_bench_train_parser"),
-    ("tolman.agents.bench_sweep", "add_bench_sweep_parser"),
-    ("tolman.agents.bench_sweep", "add_bench_leaderboard_parser"),
+    ("tolman.agents.bench.cli", "add_bench_train_parser"),
+    ("tolman.agents.bench.cli", "add_bench_sweep_parser"),
+    ("tolman.agents.bench.cli", "add_bench_leaderboard_parser"),
     ("tolman.probes.bench", "add_bench_probes_parser"),
 )
 

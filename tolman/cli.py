@@ -14,11 +14,11 @@ from collections.abc import Sequence
 SUBCOMMANDS: tuple[tuple[str, str], ...] = (
     ("tolman.bench", "add_bench_parser"),
     ("tolman.gallery", "add_gallery_parser"),
-    ("tolman.agents.train_cli", "add_train_parser"),
-    ("tolman.agents.curves", "add_curves_parser"),
+    ("tolman.agents.train.cli", "add_train_parser"),
+    ("tolman.agents.leaderboard.curves", "add_curves_parser"),
     ("tolman.probes.cli", "add_probe_parser"),
-    ("tolman.agents.sweep_cli", "add_sweep_parser"),
-    ("tolman.agents.leaderboard_cli", "add_leaderboard_parser"),
+    ("tolman.agents.sweep.cli", "add_sweep_parser"),
+    ("tolman.agents.leaderboard.cli", "add_leaderboard_parser"),
 )
 
 

@@ -7,8 +7,8 @@ environment steps**, summed over all parallel environments, because that is what
 would make the switch point depend on ``n_envs``.
 
 This module is pure parsing and arithmetic: applying a schedule to running environments (episode
-boundaries, ``set_reward``) is :class:`tolman.agents.schedule_callback.RewardScheduleCallback`'s job,
-and the per-environment transition points C1/C2/C3 live in :mod:`tolman.agents.transition_points`.
+boundaries, ``set_reward``) is :class:`tolman.agents.train.schedule_callback.RewardScheduleCallback`'s job,
+and the per-environment transition points C1/C2/C3 live in :mod:`tolman.agents.train.transition_points`.
 
 Spec grammar accepted by :func:`parse_schedule`::
 
@@ -239,7 +239,7 @@ def parse_schedule(spec: str, *, total_steps: int, c_points: tuple[int, int, int
         a switch at or after the end would never happen, and a run labelled "s2d" that is really
         all-sparse is a silent experimental error, so it is rejected.
     :param c_points: the env's C1/C2/C3 global steps, already scaled to ``total_steps``
-        (:func:`tolman.agents.transition_points.resolve_c_points`); required only by ``s2d-cK``/``d2s-cK``.
+        (:func:`tolman.agents.train.transition_points.resolve_c_points`); required only by ``s2d-cK``/``d2s-cK``.
     :raises ValueError: with the reason and the offending text.
     """
     if isinstance(total_steps, bool) or not isinstance(total_steps, int) or total_steps <= 0:

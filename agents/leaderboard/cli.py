@@ -1,0 +1,133 @@
+"""``tolman leaderboard``: argument parsing and file writing; the tables are :mod:`tolman.agents.leaderboard.tables`'s,
+the Markdown and plots :mod:`tolman.agents.leaderboard.report`'s."""
+
+from __future__ import annotations
+
+import argparse
+import csv
+from collections import Counter, defaultdict
+from pathlib import Path
+from typing import Any
+
+__all__ = ["add_leaderboard_parser", "run_leaderboard"]
+
+
+def _read_table(path: Path) -> list[dict[str, str]]:
+    try:
+        with path.open(newline="") as handle:
+            return list(csv.DictReader(handle))
+    except OSError as exc:
+        raise ValueError(f"cannot read {path}: {exc.strerror or exc}") from None
+
+
+def run_leaderboard(args: argparse.Namespace) -> int:
+    """Raw tables first (unless the source is a runs.csv), then the aggregates from runs.csv's rows alone."""
+    from tolman.agents.leaderboard.paper_table import COMPARISON_COLUMNS, comparison
+    from tolman.agents.leaderboard.stats import DEFAULT_REPS
+    from tolman.agents.leaderboard.tables import (
+        BOARD_COLUMNS,
+        CURVE_COLUMNS,
+        POI_COLUMNS,
+        RUN_COLUMNS,
+        build_board,
+        collect,
+    )
+    from tolman.agents.rundir.files import atomic_write_csv
+    from tolman.atomic import write_text_atomic
+
+    sources = [Path(s) for s in args.sources]
+    tables = [s for s in sources if s.suffix == ".csv"]
+    out = Path(args.output)
+    reps = DEFAULT_REPS if args.reps is None else args.reps
+    if reps < 100:
+        raise ValueError(f"--reps must be at least 100 bootstrap replications, got {reps}")
+    if tables:
+        if len(sources) != 1:
+            raise ValueError("sources: give either RUN_DIRs / sweep folders or one runs.csv, not both")
+        if args.goal is not None:
+            raise ValueError("--goal picks the goal group while reading RUN_DIRs; a runs.csv already holds one")
+        runs_csv = tables[0]
+        if not runs_csv.is_file():
+            raise ValueError(f"sources: {runs_csv} does not exist")
+        curves_csv = runs_csv.with_name("curves.csv")
+    else:
+        run_rows, curve_rows = collect(sources, args.goal)
+        runs_csv = args.runs_csv or out.with_name("runs.csv")
+        curves_csv = runs_csv.with_name("curves.csv")
+        atomic_write_csv(runs_csv, run_rows, RUN_COLUMNS)
+        atomic_write_csv(curves_csv, curve_rows, CURVE_COLUMNS)
+    runs = _read_table(runs_csv)  # the aggregates see exactly what runs.csv holds, whatever the source
+    if not runs:
+        raise ValueError(f"{runs_csv} has no runs")
+    board = build_board(runs, pool_budgets=args.pool_budgets, pool_versions=args.pool_versions, reps=reps,
+                        seed=args.seed)
+    poi_csv = out.with_name("improvement.csv")
+    atomic_write_csv(out, board.rows, BOARD_COLUMNS)
+    atomic_write_csv(poi_csv, board.poi, POI_COLUMNS)
+    paper_csv = out.with_name("paper.csv")  # written even when empty, so an older comparison never lingers
+    atomic_write_csv(paper_csv, comparison(board.rows), COMPARISON_COLUMNS)
+    left_out = board.n_runs - board.n_complete
+    note = (f"{board.n_runs} runs, {board.n_complete} complete" +
+            (f"; {left_out} incomplete runs left out (counted in n_incomplete)" if left_out else "") + ".")
+    note += _pooled_note(runs, "code_version", "code versions", "--pool-versions")
+    note += _pooled_note(runs, "steps", "budgets", "--pool-budgets")
+    from tolman.agents.leaderboard.report import markdown, plot_curves, plot_profiles
+
+    text = markdown(board.rows, board.poi, note)
+    print(text)
+    written = [runs_csv, curves_csv] if not tables else []
+    written += [out, poi_csv, paper_csv]
+    if args.md:
+        write_text_atomic(args.md, text + "\n")
+        written.append(args.md)
+    if args.plots:
+        written += plot_profiles(runs, args.plots, reps=reps, seed=args.seed)
+        if curves_csv.is_file():
+            written += plot_curves(_read_table(curves_csv), args.plots, reps=reps, seed=args.seed)
+        else:
+            print(f"tolman: warning: no {curves_csv}; learning curves not drawn")
+    print("wrote " + ", ".join(map(str, written)))
+    return 0
+
+
+def _pooled_note(runs: list[dict[str, str]], column: str, what: str, flag: str) -> str:
+    """A sentence per env variant whose complete runs a pooling flag let through (several code versions or
+    budgets), so a reader of the Markdown sees what was pooled."""
+    groups: dict[tuple[str, str, str], Counter[str]] = defaultdict(Counter)
+    for row in runs:
+        if row.get("status") == "complete":
+            groups[(row["env"], row["kwargs"], row["recipe"])][row[column]] += 1
+    return "".join(f" {env} {kwargs} (recipe {recipe}) pools complete runs of {len(counts)} {what} ({flag}): "
+                   + ", ".join(f"{value or '?'} ({n} runs)" for value, n in sorted(counts.items())) + "."
+                   for (env, kwargs, recipe), counts in sorted(groups.items()) if len(counts) > 1)
+
+
+def add_leaderboard_parser(subparsers: Any) -> argparse.ArgumentParser:
+    """Add ``leaderboard`` to the ``tolman`` subcommands."""
+    parser = subparsers.add_parser(
+        "leaderboard", help="runs.csv, then IQM + 95%% bootstrap CIs per env x schedule (rliable)",
+        description="Collect RUN_DIRs into runs.csv (one row per run) and curves.csv, then aggregate runs.csv alone "
+                    "into a long-format leaderboard (IQM, mean, 95%% stratified-bootstrap CI per env, split, "
+                    "schedule and metric), the probability of improvement of each S2D variant over each other "
+                    "schedule (improvement.csv next to OUTPUT), a Markdown table and plots. Sections the paper's "
+                    "table has a row for (the cross maze on all goals, the playroom) also get the paper's figures "
+                    "beside ours (paper.csv next to OUTPUT; header only when none has).",
+    )
+    parser.add_argument("sources", nargs="+", metavar="DIR",
+                        help="RUN_DIRs or folders holding them (a sweep's --out), or one runs.csv to re-aggregate")
+    parser.add_argument("-o", "--output", type=Path, required=True,
+                        help="leaderboard CSV, e.g. results/leaderboard.csv")
+    parser.add_argument("--md", type=Path, help="also write the Markdown rendering here")
+    parser.add_argument("--plots", type=Path, help="folder for learning-curve and performance-profile PNGs")
+    parser.add_argument("--runs-csv", type=Path, help="where runs.csv goes (default: next to OUTPUT); curves.csv "
+                                                      "goes next to it")
+    parser.add_argument("--goal", metavar="GROUP",
+                        help="the eval.csv goal group each run is judged on: held_out, all, train or a goal index "
+                             "(default: held_out where a run has it, else all; the paper's cross-maze figure "
+                             "evaluates all three goals)")
+    parser.add_argument("--pool-budgets", action="store_true", help="pool runs of different budgets (steps)")
+    parser.add_argument("--pool-versions", action="store_true", help="pool runs of different code versions")
+    parser.add_argument("--reps", type=int, help="bootstrap replications (default: 2000)")
+    parser.add_argument("--seed", type=int, default=0, help="bootstrap seed (default: 0)")
+    parser.set_defaults(func=run_leaderboard)
+    return parser

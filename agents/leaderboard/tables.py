@@ -1,0 +1,310 @@
+"""``tolman leaderboard``'s tables: raw per-run rows first (``runs.csv``, ``curves.csv``), then the aggregates
+(``leaderboard.csv``, ``improvement.csv``), which are computed from ``runs.csv``'s rows alone.
+
+* ``runs.csv``: one row per RUN_DIR (:data:`RUN_COLUMNS`): what ran (env, kwargs, schedule with its resolved and
+  actual transition steps, seed, budget, recipe, code version), its status, the final held-out evaluation of its
+  primary goal group (the held-out goal where there is one, else every episode), the area under its held-out
+  success curve, its sharpness when probed and its wall time (``wall_s``, the sum of its sessions).
+* ``leaderboard.csv``, long format, one row per (env, kwargs, split, recipe, schedule, metric)
+  (:data:`BOARD_COLUMNS`): IQM with its 95 % stratified-bootstrap CI, the mean, the complete runs it pools and the
+  incomplete runs it left out.
+* ``improvement.csv``: the probability that a run of each S2D variant beats a run of each other schedule (for
+  episode lengths: is shorter), with its CI (:data:`POI_COLUMNS`).
+
+Pooling is refused, not guessed: complete runs of one env, kwargs and recipe at different budgets, or from
+different code versions, are an error unless ``pool_budgets`` / ``pool_versions`` say otherwise.
+"""
+
+from __future__ import annotations
+
+import datetime as dt
+import json
+from collections import defaultdict
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from tolman.agents.leaderboard.stats import DEFAULT_REPS, iqm_estimates, poi_estimates
+from tolman.agents.rundir.git_state import tree_id
+from tolman.agents.rundir.results import EVAL_METRICS, RunResults, find_run_dirs, read_run, to_float
+
+__all__ = ["BOARD_COLUMNS", "CURVE_COLUMNS", "METRICS", "POI_COLUMNS", "RUN_COLUMNS", "Board", "build_board",
+           "cell_key", "code_version", "collect", "is_s2d", "run_row", "schedule_order", "variant_kwargs"]
+
+#: Metric -> direction: +1 higher is better, -1 lower is better, 0 no direction (no probability of improvement).
+METRICS: dict[str, int] = {"success_rate": 1, "success_tight": 1, "success_auc": 1, "episode_length": -1,
+                           "episode_length_median": -1, "return": 1, "sharpness": 0}
+RUN_COLUMNS = ("run", "run_dir", "status", "env", "kwargs", "split", "recipe", "schedule", "switch_steps",
+               "switched_at", "seed", "steps", "num_timesteps", "max_episode_steps", "final_step", "n_episodes",
+               "n_unfinished", *METRICS, "wall_s", "code_version", "git_sha", "git_dirty", "tolman_version")
+BOARD_COLUMNS = ("env", "kwargs", "split", "recipe", "schedule", "steps", "n_runs", "n_incomplete", "metric", "iqm",
+                 "mean", "ci_low", "ci_high")
+POI_COLUMNS = ("env", "kwargs", "split", "recipe", "steps", "metric", "method", "baseline", "n_method", "n_baseline",
+               "probability", "ci_low", "ci_high")
+CURVE_COLUMNS = ("run", "status", "env", "kwargs", "split", "recipe", "schedule", "seed", "steps", "switch_steps",
+                 "step", *EVAL_METRICS)
+
+
+def schedule_order(schedule: str) -> tuple[int, str]:
+    """Sort key: the built-in schedules in their documented order, then any other spec alphabetically."""
+    from tolman.schedules import BUILTIN_SCHEDULES
+
+    return (BUILTIN_SCHEDULES.index(schedule), "") if schedule in BUILTIN_SCHEDULES else (len(BUILTIN_SCHEDULES),
+                                                                                          schedule)
+
+
+def is_s2d(schedule: str) -> bool:
+    """An S2D variant: ``s2d-c1..3`` or ``s2d@T``."""
+    return schedule.startswith("s2d")
+
+
+def _dumps(value: Any) -> str:
+    return json.dumps(value, sort_keys=True, separators=(",", ":"))
+
+
+def variant_kwargs(manifest: Mapping[str, Any]) -> dict[str, Any]:
+    """The env kwargs that make this run's env differ from its recipe's: everything the training envs got, less
+    the recipe's own ``env_kwargs`` and ``shaping_gamma`` where it is the learner's γ (always, unless overridden)."""
+    kwargs = dict(manifest.get("env", {}).get("kwargs", {}))
+    recipe = manifest.get("recipe", {}) or {}
+    for key, value in (recipe.get("env_kwargs") or {}).items():
+        if kwargs.get(key) == value:
+            kwargs.pop(key)
+    if "shaping_gamma" in kwargs and kwargs["shaping_gamma"] == (recipe.get("hyperparams") or {}).get("gamma"):
+        kwargs.pop("shaping_gamma")
+    return kwargs
+
+
+def _one_code_version(git: Mapping[str, Any], versions: Mapping[str, Any]) -> str:
+    sha = git.get("sha")
+    if sha:
+        tree = tree_id(str(sha))
+        base = f"tree:{tree}" if tree else f"commit:{str(sha)[:12]}"
+    else:
+        base = f"tolman-{versions.get('tolman')}"
+    return base + ("+dirty" if git.get("dirty") else "")
+
+
+def code_version(manifest: Mapping[str, Any]) -> str:
+    """``tree:<id>`` (the git trees of :data:`~tolman.agents.rundir.git_state.CODE_PATHS` at the run's commit, so
+    commits
+    that only add results keep the version), ``commit:<sha>`` when that commit is not in this checkout,
+    ``tolman-<version>`` outside git; ``+dirty`` when the run's code had uncommitted changes. A run resumed under
+    other code lists each session's version in order, joined by ``>`` (so it is not pooled with single-version
+    runs without ``--pool-versions``). Sessions written before sessions kept their own ``git`` count as the
+    top-level one."""
+    top_git, top_versions = manifest.get("git") or {}, manifest.get("versions") or {}
+    seen: list[str] = []
+    for session in manifest.get("sessions") or [{}]:
+        version = _one_code_version(session.get("git") or top_git, session.get("versions") or top_versions)
+        if version not in seen:
+            seen.append(version)
+    return ">".join(seen)
+
+
+def _switched_at(manifest: Mapping[str, Any]) -> str:
+    """Per later stage, the first and last env's actual switch step: ``"205-260"`` (stages joined by ``;``)."""
+    steps: dict[int, list[int]] = defaultdict(list)
+    for entry in manifest.get("stage_switches") or []:
+        if isinstance(entry, Mapping) and entry.get("stage") and entry.get("step") is not None:
+            steps[int(entry["stage"])].append(int(entry["step"]))
+    return ";".join(f"{min(v)}-{max(v)}" for _, v in sorted(steps.items()))
+
+
+def _wall_s(manifest: Mapping[str, Any]) -> float | None:
+    """Seconds the run spent in its sessions (each ``updated_at - started_at``); a one-session manifest from
+    before sessions kept ``updated_at`` uses the run's own ``updated_at``. None when a session's end is unknown."""
+    sessions = manifest.get("sessions") or []
+    total = 0.0
+    for i, session in enumerate(sessions):
+        end = session.get("updated_at") or (manifest.get("updated_at") if i == len(sessions) - 1 else None)
+        if not end or not session.get("started_at"):
+            return None
+        total += (dt.datetime.fromisoformat(end) - dt.datetime.fromisoformat(session["started_at"])).total_seconds()
+    return round(total, 1) if sessions else None
+
+
+def _auc(results: RunResults) -> float | None:
+    """Area under the held-out success curve over the evaluated steps, divided by their span (mean success)."""
+    steps = np.asarray(results.curve.steps, dtype=float)
+    values = results.curve.values.get("success_rate", ())
+    pairs = [(s, v) for s, v in zip(steps, values, strict=True) if v is not None]
+    if len(pairs) < 2 or pairs[-1][0] <= pairs[0][0]:
+        return None
+    s, v = np.asarray(pairs).T
+    return float(np.sum((v[1:] + v[:-1]) / 2 * np.diff(s)) / (s[-1] - s[0]))
+
+
+def run_row(results: RunResults) -> dict[str, Any]:
+    """The ``runs.csv`` row of one run (see :data:`RUN_COLUMNS`)."""
+    m = results.manifest
+    config = m.get("config", {})
+    git = m.get("git") or {}
+    split = results.split or (m.get("eval_env") or {}).get("split")
+    row: dict[str, Any] = {
+        "run": m.get("run_name", results.run_dir.name), "run_dir": str(results.run_dir), "status": results.status,
+        "env": (m.get("env") or {}).get("id", config.get("env_id")), "kwargs": _dumps(variant_kwargs(m)),
+        "split": f"{split}/{results.goal}" if results.goal else (split or ""),
+        "recipe": config.get("recipe"), "schedule": config.get("schedule"),
+        "switch_steps": ";".join(str(t) for t in (m.get("schedule") or {}).get("switch_steps", [])),
+        "switched_at": _switched_at(m), "seed": m.get("seed", config.get("seed")),
+        "steps": m.get("steps", config.get("steps")), "num_timesteps": m.get("num_timesteps"),
+        "max_episode_steps": (m.get("env") or {}).get("max_episode_steps"), "final_step": results.final_step,
+        "n_episodes": results.n_episodes, "n_unfinished": results.n_unfinished,
+        **{k: results.final.get(k) for k in EVAL_METRICS},
+        "success_auc": _auc(results), "sharpness": results.sharpness, "wall_s": _wall_s(m),
+        "code_version": code_version(m), "git_sha": git.get("sha"), "git_dirty": git.get("dirty"),
+        "tolman_version": (m.get("versions") or {}).get("tolman"),
+    }
+    return row
+
+
+def _curve_rows(results: RunResults, row: Mapping[str, Any]) -> list[dict[str, Any]]:
+    keep = ("run", "status", "env", "kwargs", "split", "recipe", "schedule", "seed", "steps", "switch_steps")
+    head = {k: row[k] for k in keep}
+    return [{**head, "step": step, **{m: v[i] for m, v in results.curve.values.items()}}
+            for i, step in enumerate(results.curve.steps)]
+
+
+def collect(paths: Sequence[Path], goal: str | None = None) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
+    """``(runs.csv rows, curves.csv rows)`` of every RUN_DIR under ``paths``, each judged on the goal group
+    ``goal`` (default: the held-out goal where eval.csv has one, else every episode).
+
+    :raises ValueError: a path that does not exist, no RUN_DIR under them, or a run without ``goal``.
+    """
+    run_dirs = find_run_dirs(paths)
+    if not run_dirs:
+        raise ValueError(f"no RUN_DIRs (folders with manifest.json) under {', '.join(map(str, paths))}")
+    runs, curves = [], []
+    for run_dir in run_dirs:
+        results = read_run(run_dir, goal)
+        row = run_row(results)
+        runs.append(row)
+        curves.extend(_curve_rows(results, row))
+    return runs, curves
+
+
+# --------------------------------------------------------------------------------------------------- aggregates
+
+
+def cell_key(row: Mapping[str, Any]) -> tuple[str, str, str, str]:
+    """What one comparison pools over: ``(env, kwargs, split, recipe)``."""
+    return str(row["env"]), str(row["kwargs"]), str(row["split"]), str(row["recipe"])
+
+
+@dataclass
+class Board:
+    """The aggregates: ``rows`` (leaderboard.csv), ``poi`` (improvement.csv), and what was left out."""
+
+    rows: list[dict[str, Any]]
+    poi: list[dict[str, Any]]
+    n_runs: int
+    n_complete: int
+    incomplete: dict[str, int]
+
+
+def _check_pooling(complete: Sequence[Mapping[str, Any]], pool_budgets: bool, pool_versions: bool) -> None:
+    groups: dict[tuple[str, str, str], list[Mapping[str, Any]]] = defaultdict(list)
+    for row in complete:
+        groups[(str(row["env"]), str(row["kwargs"]), str(row["recipe"]))].append(row)
+    for (env, kwargs, recipe), rows in groups.items():
+        where = f"{env} {kwargs} (recipe {recipe})"
+        for column, allowed, flag, what in (("steps", pool_budgets, "--pool-budgets", "budgets"),
+                                            ("code_version", pool_versions, "--pool-versions", "code versions")):
+            counts: dict[str, int] = defaultdict(int)
+            for row in rows:
+                counts[str(row[column])] += 1
+            if len(counts) > 1 and not allowed:
+                listed = ", ".join(f"{v} ({n} runs)" for v, n in sorted(counts.items()))
+                raise ValueError(f"conflicting {what} in {where}: {column} {listed}; pass {flag} to pool them, "
+                                 "or give the directories of one")
+
+
+def _value(row: Mapping[str, Any], metric: str) -> float | None:
+    return to_float(row.get(metric))
+
+
+def build_board(runs: Iterable[Mapping[str, Any]], *, pool_budgets: bool = False, pool_versions: bool = False,
+                reps: int = DEFAULT_REPS, seed: int = 0) -> Board:
+    """Aggregate ``runs.csv`` rows (complete runs only; the others are counted per cell).
+
+    :raises ValueError: no complete run, or pooling :func:`_check_pooling` refuses.
+    """
+    runs = list(runs)
+    complete = [r for r in runs if r.get("status") == "complete"]
+    if not complete:
+        statuses = defaultdict(int)
+        for r in runs:
+            statuses[str(r.get("status"))] += 1
+        listed = ", ".join(f"{n} {s}" for s, n in sorted(statuses.items()))
+        raise ValueError(f"no complete runs among the {len(runs)} found ({listed})")
+    _check_pooling(complete, pool_budgets, pool_versions)
+    incomplete: dict[tuple[str, str, str, str], int] = defaultdict(int)
+    for r in runs:
+        if r.get("status") != "complete":
+            incomplete[(str(r["env"]), str(r["kwargs"]), str(r["recipe"]), str(r["schedule"]))] += 1
+    cells: dict[tuple[tuple[str, str, str, str], str], list[Mapping[str, Any]]] = defaultdict(list)
+    for r in complete:
+        cells[(cell_key(r), str(r["schedule"]))].append(r)
+
+    def steps_of(rows: Sequence[Mapping[str, Any]]) -> str:
+        values = {str(r["steps"]) for r in rows}
+        return values.pop() if len(values) == 1 else "mixed"
+
+    # One list of samples for every (cell, schedule, metric), estimated in one stacked bootstrap.
+    wanted: list[tuple[tuple[str, str, str, str], str, str, list[float]]] = []
+    for (key, schedule), rows in sorted(cells.items(), key=lambda c: (c[0][0], schedule_order(c[0][1]))):
+        for metric in METRICS:
+            values = [v for v in (_value(r, metric) for r in rows) if v is not None]
+            if values:
+                wanted.append((key, schedule, metric, values))
+    estimates = iqm_estimates([w[3] for w in wanted], reps=reps, seed=seed)
+    board: list[dict[str, Any]] = []
+    for (key, schedule, metric, values), est in zip(wanted, estimates, strict=True):
+        env, kwargs, split, recipe = key
+        board.append({"env": env, "kwargs": kwargs, "split": split, "recipe": recipe, "schedule": schedule,
+                      "steps": steps_of(cells[(key, schedule)]), "n_runs": len(values),
+                      "n_incomplete": incomplete.get((env, kwargs, recipe, schedule), 0), "metric": metric,
+                      "iqm": round(est.value, 6), "mean": round(float(np.mean(values)), 6),
+                      "ci_low": round(est.low, 6), "ci_high": round(est.high, 6)})
+    # Cells with incomplete runs only still get a row, so that nothing goes missing silently.
+    present = {(k[0], k[1], k[3], s) for k, s in cells}
+    splits = {(k[0], k[1], k[3]): k[2] for k, _ in cells}
+    for (env, kwargs, recipe, schedule), n in sorted(incomplete.items()):
+        if (env, kwargs, recipe, schedule) not in present:
+            board.append({"env": env, "kwargs": kwargs, "split": splits.get((env, kwargs, recipe), ""),
+                          "recipe": recipe, "schedule": schedule, "steps": "", "n_runs": 0, "n_incomplete": n,
+                          "metric": "success_rate", "iqm": None, "mean": None, "ci_low": None, "ci_high": None})
+    return Board(board, _improvement(cells, reps, seed), len(runs), len(complete),
+                 {"/".join(k): n for k, n in incomplete.items()})
+
+
+def _improvement(cells: Mapping[tuple[tuple[str, str, str, str], str], Sequence[Mapping[str, Any]]], reps: int,
+                 seed: int) -> list[dict[str, Any]]:
+    by_key: dict[tuple[str, str, str, str], dict[str, Sequence[Mapping[str, Any]]]] = defaultdict(dict)
+    for (key, schedule), rows in cells.items():
+        by_key[key][schedule] = rows
+    wanted = []
+    for key, schedules in sorted(by_key.items()):
+        for metric, direction in METRICS.items():
+            if direction == 0:
+                continue
+            values = {s: [direction * v for v in (_value(r, metric) for r in rows) if v is not None]
+                      for s, rows in schedules.items()}
+            for method in sorted((s for s in values if is_s2d(s) and values[s]), key=schedule_order):
+                for baseline in sorted((s for s in values if not is_s2d(s) and values[s]), key=schedule_order):
+                    wanted.append((key, metric, method, baseline, values[method], values[baseline]))
+    estimates = poi_estimates([(w[4], w[5]) for w in wanted], reps=reps, seed=seed + 1)
+    rows_out = []
+    for (key, metric, method, baseline, x, y), est in zip(wanted, estimates, strict=True):
+        env, kwargs, split, recipe = key
+        steps = {str(r["steps"]) for s in (method, baseline) for r in by_key[key][s]}
+        rows_out.append({"env": env, "kwargs": kwargs, "split": split, "recipe": recipe,
+                         "steps": steps.pop() if len(steps) == 1 else "mixed", "metric": metric, "method": method,
+                         "baseline": baseline, "n_method": len(x), "n_baseline": len(y),
+                         "probability": round(est.value, 6), "ci_low": round(est.low, 6),
+                         "ci_high": round(est.high, 6)})
+    return rows_out

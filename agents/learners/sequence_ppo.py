@@ -1,0 +1,90 @@
+"""``SequencePPO``: sb3-contrib's RecurrentPPO whose minibatches are random sets of whole sequences.
+
+Only the rollout buffer differs (:mod:`tolman.agents.learners.sequence_buffer`); rollouts, the loss, advantage
+normalisation and the optimiser are sb3-contrib's ``RecurrentPPO`` unchanged, so ``minibatch: {sequences: envs,
+count: 1}`` trains exactly as ``batch_size: rollout`` does (tested to 1e-5).
+
+Its policy runs each minibatch's LSTMs as one fused ``nn.LSTM`` call per sequence set instead of sb3-contrib's
+per-time-step loop (:func:`lstm_over_pieces`): exact, because the buffer splits sequences at every episode start,
+and on RoomSeen chunked minibatches it cuts the update's time by about a quarter (measured in the README).
+
+Orders are seeded by ``(seed, num_timesteps)`` at each update, so two epochs draw different orders, a fixed seed
+gives the same orders, and a run resumed from a checkpoint draws the orders an uninterrupted run would have.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+import torch as th
+from sb3_contrib import RecurrentPPO
+from sb3_contrib.common.recurrent.buffers import RecurrentDictRolloutBuffer
+from sb3_contrib.common.recurrent.policies import RecurrentActorCriticPolicy
+
+from tolman.agents.learners.sequence_buffer import MinibatchSpec, SequenceDictRolloutBuffer, SequenceRolloutBuffer
+
+__all__ = ["SequencePPO", "lstm_over_pieces"]
+
+_loop_over_steps = RecurrentActorCriticPolicy._process_sequence
+
+
+def lstm_over_pieces(features: th.Tensor, lstm_states: tuple[th.Tensor, th.Tensor], episode_starts: th.Tensor,
+                     lstm: th.nn.LSTM) -> tuple[th.Tensor, tuple[th.Tensor, th.Tensor]]:
+    """sb3-contrib's ``_process_sequence`` (same arguments and results) with one fused LSTM call when episodes
+    start only at the first step of each padded sequence, which is how ``_get_samples`` cuts minibatches.
+
+    Resetting the state before the call is then the loop's ``(1 - episode_start) * state`` at step 0, and no later
+    step resets, so the fused call computes the loop's outputs and gradients (padding sits at each sequence's end,
+    after every valid step). Anything else (an episode start inside a sequence) takes sb3-contrib's loop.
+    """
+    n_seq = lstm_states[0].shape[1]
+    steps = features.reshape((n_seq, -1, lstm.input_size)).swapaxes(0, 1)  # (max length, n_seq, features)
+    starts = episode_starts.reshape((n_seq, -1)).swapaxes(0, 1)
+    if steps.shape[0] > 1 and bool(th.any(starts[1:] != 0.0)):
+        return _loop_over_steps(features, lstm_states, episode_starts, lstm)
+    keep = (1.0 - starts[0]).view(1, n_seq, 1)
+    output, states = lstm(steps, (keep * lstm_states[0], keep * lstm_states[1]))
+    return th.flatten(output.transpose(0, 1), start_dim=0, end_dim=1), states
+
+
+class SequencePPO(RecurrentPPO):
+    """RecurrentPPO with shuffled whole-sequence minibatches.
+
+    :param minibatch: a :class:`~tolman.agents.learners.sequence_buffer.MinibatchSpec` or its recipe mapping, e.g.
+        ``{"sequences": "chunks", "length": 32, "count": 4}``. It replaces ``batch_size``, which must not be given.
+        ``None`` only for :meth:`load`, which restores the saved one (or takes ``minibatch=`` as a load kwarg).
+    :param kwargs: RecurrentPPO's own arguments.
+    """
+
+    def __init__(self, policy: Any, env: Any, minibatch: MinibatchSpec | Mapping[str, Any] | None = None,
+                 _init_setup_model: bool = True, **kwargs: Any) -> None:
+        if kwargs.pop("batch_size", None) is not None:
+            raise ValueError("SequencePPO: batch_size is replaced by minibatch (sequences and count); drop it")
+        super().__init__(policy, env, batch_size=None, _init_setup_model=False, **kwargs)
+        self.minibatch = MinibatchSpec.parse(minibatch).to_dict() if minibatch is not None else None
+        # Without a seed the orders still need a fixed key for the whole run (and its resumes): drawn once, saved.
+        self.order_seed = int(self.seed) if self.seed is not None else int(np.random.SeedSequence().entropy)
+        if _init_setup_model:
+            self._setup_model()
+
+    def _setup_model(self) -> None:
+        if self.minibatch is None:
+            raise ValueError("SequencePPO needs minibatch, e.g. {'sequences': 'chunks', 'length': 32, 'count': 4}")
+        super()._setup_model()
+        # An instance attribute, not a policy subclass: checkpoints keep sb3-contrib's policy class (and load with it).
+        self.policy._process_sequence = lstm_over_pieces  # type: ignore[method-assign]
+        stock = self.rollout_buffer
+        dict_obs = isinstance(stock, RecurrentDictRolloutBuffer)
+        buffer_cls = SequenceDictRolloutBuffer if dict_obs else SequenceRolloutBuffer
+        self.rollout_buffer = buffer_cls(
+            self.n_steps, self.observation_space, self.action_space, stock.hidden_state_shape, self.device,
+            gamma=self.gamma, gae_lambda=self.gae_lambda, n_envs=self.n_envs,
+            minibatch=MinibatchSpec.parse(self.minibatch), seed=self.order_seed,
+        )
+
+    def train(self) -> None:
+        """sb3-contrib's update, with this update's orders keyed by ``(order_seed, num_timesteps)``."""
+        self.rollout_buffer.reseed(self.order_seed, self.num_timesteps)
+        super().train()

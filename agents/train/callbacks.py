@@ -1,0 +1,159 @@
+"""SB3 callbacks of the trainer: periodic actions (checkpoints, held-out evaluation), progress, and graceful stop.
+
+Frequencies are in global env steps and read from ``model.num_timesteps``. Checkpoints and evaluations run
+at a rollout's *start*: the previous update has just been applied and no collected data is pending, so a
+checkpoint there resumes without losing or repeating any sample.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.logger import KVWriter
+
+from tolman.agents.rundir.files import atomic_write_csv
+from tolman.agents.train.evaluation import evaluate  # re-exported: the episode runner now lives with evaluation
+
+__all__ = ["AtomicCSVWriter", "EveryStepsCallback", "ProgressCallback", "StopFlagCallback", "evaluate"]
+
+
+class AtomicCSVWriter(KVWriter):
+    """SB3 logger output that rewrites the whole ``progress.csv`` atomically on every dump.
+
+    SB3's own CSV writer appends (a kill can leave half a row) and rewrites the file in place when a new key
+    appears; here the file on disk is always a complete table.
+
+    :param rows: rows kept from an earlier part of the run (resume), continued in place.
+    """
+
+    def __init__(self, path: Any, rows: list[dict[str, Any]] | None = None) -> None:
+        self.path = path
+        self.rows: list[dict[str, Any]] = list(rows or [])
+
+    def write(self, key_values: dict[str, Any], key_excluded: dict[str, tuple[str, ...]], step: int = 0) -> None:
+        row: dict[str, Any] = {}
+        for key, value in key_values.items():
+            excluded = key_excluded.get(key) or ()
+            if "csv" in excluded:
+                continue
+            if isinstance(value, (int, float, np.integer, np.floating, str, bool)):
+                row[key] = value.item() if hasattr(value, "item") else value
+        self.rows.append(row)
+        atomic_write_csv(self.path, self.rows)
+
+    def close(self) -> None:
+        pass
+
+
+class EveryStepsCallback(BaseCallback):
+    """Call ``action(model)`` at the first rollout start at or after each multiple of ``every`` steps.
+
+    :param every: period in global env steps.
+    :param action: what to do (save, evaluate...).
+    :param at_start: also run at the first rollout start (e.g. evaluate the untrained policy at step 0).
+    """
+
+    def __init__(self, every: int, action: Callable[[Any], None], *, at_start: bool = False) -> None:
+        super().__init__()
+        if every <= 0:
+            raise ValueError(f"period must be > 0 steps, got {every}")
+        self.every = int(every)
+        self.action = action
+        self.at_start = at_start
+        self.last_step: int | None = None
+        self._next = 0
+
+    def _on_training_start(self) -> None:
+        now = self.model.num_timesteps
+        self._next = now if self.at_start else (now // self.every + 1) * self.every
+
+    def _on_rollout_start(self) -> None:
+        now = self.model.num_timesteps
+        if now >= self._next and self.last_step != now:
+            self.action(self.model)
+            self.last_step = now
+            self._next = (now // self.every + 1) * self.every
+
+    def _on_step(self) -> bool:
+        return True
+
+
+class StopFlagCallback(BaseCallback):
+    """Stop ``learn()`` at the next step once ``flag()`` is true (SIGTERM/SIGINT handler sets it)."""
+
+    def __init__(self, flag: Callable[[], bool]) -> None:
+        super().__init__()
+        self.flag = flag
+
+    def _on_step(self) -> bool:
+        return not self.flag()
+
+
+class ProgressCallback(BaseCallback):
+    """tqdm bar (steps, steps/s, ETA, stage, recent success) and the measured steps/s of this session.
+
+    :param total: the run's requested global steps.
+    :param stage_label: ``num_timesteps -> "1:dense"``.
+    :param enabled: ``None`` shows the bar only on a terminal (tqdm's rule); ``False`` never.
+    """
+
+    def __init__(self, total: int, stage_label: Callable[[int], str], *, enabled: bool | None = None) -> None:
+        super().__init__()
+        self.total = int(total)
+        self.stage_label = stage_label
+        self.enabled = enabled
+        self.bar: Any = None
+        self.start_step = 0
+        self.start_time = 0.0
+        self._shown = 0
+        self._last_refresh = 0.0
+        #: seconds spent outside training proper (evaluation, checkpoints); excluded from steps_per_s.
+        self.paused_s = 0.0
+
+    @property
+    def steps_per_s(self) -> float:
+        """Global env steps per second of training since it (re)started: rollouts and updates, not the time
+        spent in evaluations and checkpoints (``paused_s``), which depends on their frequency."""
+        elapsed = time.perf_counter() - self.start_time - self.paused_s
+        done = self.model.num_timesteps - self.start_step if self.model is not None else 0
+        return done / elapsed if elapsed > 0 and done > 0 else float("nan")
+
+    def _on_training_start(self) -> None:
+        self.start_step = self._shown = self.model.num_timesteps
+        self.start_time = time.perf_counter()
+        if self.enabled is not False:
+            from tqdm.auto import tqdm
+
+            self.bar = tqdm(
+                total=self.total, initial=self.start_step, unit="step", unit_scale=True, dynamic_ncols=True,
+                smoothing=0.05, disable=None if self.enabled is None else not self.enabled,
+            )
+            self._postfix()
+
+    def _postfix(self) -> None:
+        buffer = getattr(self.model, "ep_success_buffer", None)
+        success = f"{np.mean(buffer):.2f}" if buffer else "-"
+        self.bar.set_postfix_str(f"stage {self.stage_label(self.model.num_timesteps)} success {success}")
+
+    def _on_step(self) -> bool:
+        if self.bar is not None:
+            now = time.perf_counter()
+            if now - self._last_refresh > 0.5:  # a tqdm update per step would cost more than a small env step
+                self.bar.update(self.model.num_timesteps - self._shown)
+                self._shown = self.model.num_timesteps
+                self._postfix()
+                self._last_refresh = now
+        return True
+
+    def _on_training_end(self) -> None:
+        if self.bar is not None:
+            self.bar.update(self.model.num_timesteps - self._shown)
+            self._shown = self.model.num_timesteps
+            self._postfix()
+            self.bar.close()
+            self.bar = None
+

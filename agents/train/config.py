@@ -1,0 +1,59 @@
+"""``TrainConfig``: everything that defines one training run, a dataclass with a docstring on every field.
+
+It has no dependencies beyond the standard library, so the manifest, the sweep and the CLI can name it without
+importing the trainer (torch, SB3)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+__all__ = ["TrainConfig"]
+
+
+@dataclass
+class TrainConfig:
+    """Everything that defines a training run (the CLI maps its flags one to one onto these fields)."""
+
+    env_id: str
+    """Registered env id, e.g. ``Tolman/CrossMaze-v0``."""
+    schedule: str = "sparse"
+    """Reward schedule spec (:func:`tolman.schedules.parse_schedule`); C points scale with ``steps``."""
+    seed: int = 0
+    """Seed of the learner, the env episodes and the RND target."""
+    steps: int = 1_000_000
+    """Budget in global env steps (summed over envs); the run stops at the first update boundary >= it."""
+    out: Path | None = None
+    """RUN_DIR; default ``runs/{env}__{schedule}__{seed}`` (CleanRL's naming, ``/`` replaced by ``-``)."""
+    recipe: str = "default"
+    """``default``, ``paper`` or a YAML path."""
+    n_envs: int | None = None
+    """Parallel envs; default: the recipe's ``n_envs``, else the CPU count."""
+    checkpoint_every: int | None = None
+    """Checkpoint period in global steps; default ``steps // 10`` (at least one rollout)."""
+    eval_every: int | None = None
+    """Held-out evaluation period in global steps; default ``steps // 10``; 0 evaluates only at the end."""
+    eval_episodes: int | None = None
+    """Episodes per evaluation; default from the recipe."""
+    resume: bool = False
+    """Continue RUN_DIR from its newest valid checkpoint."""
+    device: str = "cpu"
+    """Torch device of the learner: ``cpu``, ``cuda`` or ``auto``."""
+    ent_before: float | None = None
+    """Entropy coefficient before the first switch T1 (the paper's ablation: 0.1, 0.01 or 0.001)."""
+    ent_after: float | None = None
+    """Entropy coefficient from T1 on (the paper uses 0.01)."""
+    env_kwargs: dict[str, Any] = field(default_factory=dict)
+    """Extra env kwargs on top of the recipe's (e.g. a small frame for smoke tests)."""
+    vec_env: str = "subproc"
+    """``subproc`` (one process per env) or ``dummy`` (in-process; tests and debugging)."""
+    start_method: str | None = None
+    """multiprocessing start method for ``subproc``; default forkserver on Linux, else spawn."""
+    torch_threads: int | None = None
+    """Intra-op threads of the learner while the env workers step (rollouts); default: the recipe's
+    ``threads.rollout`` (1). On a small CPU, intra-op threads spin against the env workers: measured on 2 cores,
+    RecurrentPPO fell from 105 to 9 steps/s going from 1 to 2 threads. Updates use the recipe's
+    ``threads.update`` (see :class:`~tolman.agents.train.threads.ThreadSwitch`)."""
+    progress: bool | None = None
+    """Progress bar: True, False, or None for "only on a terminal"."""

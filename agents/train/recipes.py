@@ -1,0 +1,335 @@
+"""Training recipes: RL-Zoo-style YAML, one section per env family (or id), resolved into learner kwargs.
+
+``agents/train/default.yaml`` is the CPU-efficient recipe and ``agents/train/paper.yaml`` reproduces the paper's
+code; ``--recipe PATH.yaml`` takes any file of the same shape. A section holds
+
+* ``algo`` (only ``RecurrentPPO`` today) and ``policy`` (an SB3 policy name);
+* every other RecurrentPPO keyword (``n_steps``, ``batch_size``, ``gamma``, ...), passed through unchanged,
+  except ``batch_size: rollout``, which means the whole ``n_steps x n_envs`` rollout at whatever ``n_envs`` the run
+  has (see :meth:`Recipe.learner_kwargs`);
+* ``policy_kwargs``, where ``*_class`` values are ``module:attr`` strings (``torch.nn:ReLU``,
+  ``tolman.agents.learners.networks:CompactCNN``) instead of RL Zoo's ``eval``-ed Python, so a recipe file can never
+  run code;
+* tolman keys: ``env_kwargs`` (e.g. frame size), ``eval`` (``episodes``, ``deterministic``),
+  ``rnd`` (the intrinsic-reward settings of :mod:`tolman.agents.learners.rnd`, used by the ``rnd`` schedule) and
+  ``n_envs`` (optional; the trainer defaults to the CPU count), ``normalize`` (optional VecNormalize settings;
+  reward normalisation keeps PPO's value targets O(1) when the task pays +10), ``minibatch`` (optional:
+  shuffled whole-sequence minibatches, e.g. ``{sequences: chunks, length: 32, count: 4}`` with ``count`` the
+  minibatches per epoch; it replaces ``batch_size`` and makes the learner ``SequencePPO``, see
+  :mod:`tolman.agents.learners.sequence_buffer`), ``threads`` (torch threads per phase, ``{rollout: 1, update: auto}``
+  by default: updates on 1 thread or all cores, whichever is faster; see :mod:`tolman.agents.train.threads`).
+
+A section is looked up by the env's id, then by its spec's ``family`` (``maze``, ``room``; see
+:class:`tolman.spec.MazeSpec`), then the ``"*"`` fallback that every built-in recipe file has, so a maze
+registered from a user's own module trains with any recipe. YAML merge keys (``<<: *maze``) share values
+between sections. The section used is recorded (``Recipe.section``, and so in every manifest).
+"""
+
+from __future__ import annotations
+
+import copy
+import importlib
+import inspect
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+__all__ = ["BUILTIN_RECIPES", "ROLLOUT_BATCH", "Recipe", "load_recipe", "recipe_path"]
+
+#: Built-in recipe names -> YAML file next to this module.
+BUILTIN_RECIPES: dict[str, str] = {"default": "default.yaml", "paper": "paper.yaml"}
+_ALGOS = ("RecurrentPPO",)
+_TOLMAN_KEYS = ("algo", "policy", "policy_kwargs", "env_kwargs", "eval", "rnd", "n_envs", "normalize", "minibatch",
+                "threads")
+#: ``batch_size`` value meaning "the whole rollout" (n_steps x n_envs).
+ROLLOUT_BATCH = "rollout"
+_NORMALIZE_KEYS = {"norm_obs": False, "norm_reward": True, "clip_reward": 10.0}
+_EVAL_KEYS = {"episodes": 12, "deterministic": False}
+#: Torch threads while env workers step (rollout) and while they idle (update). "auto" because all cores win only
+#: when no other process holds one (measured: see tolman.agents.train.threads).
+_THREADS_KEYS = {"rollout": 1, "update": "auto"}
+_RND_KEYS = {
+    "coef": 0.5,
+    "gamma": 0.99,
+    "learning_rate": 1e-4,
+    "update_proportion": 0.25,
+    "features_dim": 128,
+    "n_epochs": 1,
+    "batch_size": 256,
+    # On: a positive bonus with one episodic value head pays the agent to avoid ending episodes, which collapsed
+    # RoomSeen to spinning in place (README, "RND on the rooms"); the bootstrap restores Burda's non-episodic reading.
+    "terminal_bootstrap": True,
+}
+
+
+@dataclass(frozen=True)
+class Recipe:
+    """One env's section of a recipe file, validated.
+
+    :ivar name: ``default``, ``paper`` or the YAML path given.
+    :ivar env_id: the section's env id (the requested id, also when the ``"*"`` fallback supplied it).
+    :ivar algo: learner class name.
+    :ivar policy: SB3 policy name.
+    :ivar hyperparams: RecurrentPPO keyword arguments except ``policy_kwargs``.
+    :ivar policy_kwargs: as written in YAML (``*_class`` still strings); see :meth:`resolved_policy_kwargs`.
+    :ivar env_kwargs: extra env constructor kwargs (training and evaluation).
+    :ivar eval: evaluation settings (``episodes``, ``deterministic``).
+    :ivar rnd: RND settings (``coef`` and the predictor's training settings).
+    :ivar n_envs: parallel envs, or None for the CPU count.
+    :ivar normalize: VecNormalize settings (``norm_obs``, ``norm_reward``, ``clip_reward``), or None for none.
+    :ivar minibatch: shuffled whole-sequence minibatches (a validated ``MinibatchSpec`` mapping), or None for
+        sb3-contrib's own minibatches (``batch_size``).
+    :ivar threads: torch threads ``{"rollout": n | "all", "update": n | "all" | "auto"}`` as written; see
+        :meth:`torch_threads`.
+    :ivar source: the YAML file the section came from.
+    :ivar section: the section's key in that file (the env id, its family, or ``"*"``).
+    """
+
+    name: str
+    env_id: str
+    algo: str
+    policy: str
+    hyperparams: dict[str, Any]
+    policy_kwargs: dict[str, Any] = field(default_factory=dict)
+    env_kwargs: dict[str, Any] = field(default_factory=dict)
+    eval: dict[str, Any] = field(default_factory=lambda: dict(_EVAL_KEYS))
+    rnd: dict[str, Any] = field(default_factory=lambda: dict(_RND_KEYS))
+    n_envs: int | None = None
+    normalize: dict[str, Any] | None = None
+    minibatch: dict[str, Any] | None = None
+    threads: dict[str, Any] = field(default_factory=lambda: dict(_THREADS_KEYS))
+    source: str = ""
+    section: str = ""
+
+    @property
+    def gamma(self) -> float:
+        """The learner's discount, which the trainer also passes to the env as ``shaping_gamma``."""
+        return float(self.hyperparams.get("gamma", 0.99))
+
+    @property
+    def n_steps(self) -> int:
+        """Steps per env per rollout: the recipe's ``n_steps``, else the learner's own default."""
+        return int(self.hyperparams.get("n_steps", _learner_defaults(self.algo)["n_steps"]))
+
+    def learner_kwargs(self, n_envs: int) -> dict[str, Any]:
+        """RecurrentPPO keyword arguments for a run with ``n_envs`` envs: ``hyperparams`` with ``batch_size:
+        rollout`` resolved to ``n_steps * n_envs``.
+
+        Why a whole-rollout batch is worth a name: sb3-contrib's recurrent buffer cuts minibatches as contiguous
+        env-major slices, so a batch smaller than the rollout holds only a few envs' episodes (see
+        ``agents/train/default.yaml``), and a literal number would silently change meaning with ``--n-envs``.
+        """
+        kwargs = copy.deepcopy(self.hyperparams)
+        if kwargs.get("batch_size") == ROLLOUT_BATCH:
+            kwargs["batch_size"] = self.n_steps * int(n_envs)
+        if self.minibatch is not None:
+            from tolman.agents.learners.sequence_buffer import MinibatchSpec
+
+            spec = MinibatchSpec.parse(self.minibatch)
+            spec.check_fits(self.n_steps, int(n_envs))  # before the envs start, not at the first update
+            kwargs["minibatch"] = spec.to_dict()
+        return kwargs
+
+    def algo_class(self) -> type:
+        """The learner class for :meth:`learner_kwargs`: sb3-contrib's ``RecurrentPPO``, or
+        :class:`~tolman.agents.learners.sequence_ppo.SequencePPO` (its subclass) when the recipe sets ``minibatch``.
+        Load a checkpoint with the same class, ``recipe.algo_class().load(path, ...)``, so its minibatches come back
+        too."""
+        if self.minibatch is not None:
+            from tolman.agents.learners.sequence_ppo import SequencePPO
+
+            return SequencePPO
+        from sb3_contrib import RecurrentPPO
+
+        return RecurrentPPO
+
+    def torch_threads(self) -> dict[str, int | str]:
+        """The arguments of :class:`~tolman.agents.train.threads.ThreadSwitch` on this machine: ``{"rollout_threads": R,
+        "update_threads": U}``, ``"all"`` resolved to the CPU count (``U`` may be ``"auto"``). The counts a run
+        actually used are ``ThreadSwitch.used``, for its manifest."""
+        return {"rollout_threads": _resolve_threads(self.threads["rollout"], "threads.rollout"),
+                "update_threads": _resolve_threads(self.threads["update"], "threads.update", allow_auto=True)}
+
+    def resolved_policy_kwargs(self) -> dict[str, Any]:
+        """``policy_kwargs`` with every ``*_class`` string replaced by the class it names."""
+        return _resolve_classes(copy.deepcopy(self.policy_kwargs))
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready form for the run manifest."""
+        return {
+            "name": self.name,
+            "source": self.source,
+            "section": self.section,
+            "env_id": self.env_id,
+            "algo": self.algo,
+            "policy": self.policy,
+            "hyperparams": copy.deepcopy(self.hyperparams),
+            "policy_kwargs": copy.deepcopy(self.policy_kwargs),
+            "env_kwargs": copy.deepcopy(self.env_kwargs),
+            "eval": dict(self.eval),
+            "rnd": dict(self.rnd),
+            "n_envs": self.n_envs,
+            "normalize": dict(self.normalize) if self.normalize is not None else None,
+            "minibatch": dict(self.minibatch) if self.minibatch is not None else None,
+            "threads": dict(self.threads),
+        }
+
+
+def recipe_path(name_or_path: str) -> Path:
+    """The YAML file behind a built-in name or a path; :raises ValueError: no such file."""
+    if name_or_path in BUILTIN_RECIPES:
+        return Path(__file__).with_name(BUILTIN_RECIPES[name_or_path])
+    path = Path(name_or_path)
+    if not path.is_file():
+        raise ValueError(
+            f"recipe {name_or_path!r} is neither a built-in ({', '.join(BUILTIN_RECIPES)}) nor an existing YAML file"
+        )
+    return path
+
+
+def _import_object(spec: str) -> Any:
+    module, _, attr = spec.partition(":")
+    if not module or not attr:
+        raise ValueError(f"class reference {spec!r} must look like 'package.module:Name'")
+    try:
+        return getattr(importlib.import_module(module), attr)
+    except (ImportError, AttributeError) as exc:
+        raise ValueError(f"cannot import {spec!r}: {exc}") from None
+
+
+def _resolve_classes(kwargs: dict[str, Any]) -> dict[str, Any]:
+    for key, value in kwargs.items():
+        if key.endswith("_class") and isinstance(value, str):
+            kwargs[key] = _import_object(value)
+        elif key.endswith("_kwargs") and isinstance(value, dict):
+            _resolve_classes(value)
+    return kwargs
+
+
+def _learner_signature(algo: str) -> inspect.Signature:
+    from sb3_contrib import RecurrentPPO
+
+    return inspect.signature({"RecurrentPPO": RecurrentPPO}[algo].__init__)
+
+
+def _learner_params(algo: str) -> set[str]:
+    return set(_learner_signature(algo).parameters) - {"self", "policy", "env", "policy_kwargs"}
+
+
+def _learner_defaults(algo: str) -> dict[str, Any]:
+    return {name: p.default for name, p in _learner_signature(algo).parameters.items()
+            if p.default is not inspect.Parameter.empty}
+
+
+def _resolve_threads(value: Any, name: str, allow_auto: bool = False) -> int | str:
+    from tolman.agents.train.threads import resolve_threads  # imports torch: only once a recipe is loaded
+
+    return resolve_threads(value, name, allow_auto=allow_auto)
+
+
+def _merge_defaults(label: str, given: Any, defaults: dict[str, Any], where: str) -> dict[str, Any]:
+    if given is None:
+        return dict(defaults)
+    if not isinstance(given, dict):
+        raise ValueError(f"{where}: {label} must be a mapping, got {given!r}")
+    unknown = sorted(set(given) - set(defaults))
+    if unknown:
+        raise ValueError(f"{where}: unknown {label} keys {unknown}; known: {sorted(defaults)}")
+    return {**defaults, **given}
+
+
+def section_key(data: dict[str, Any], env_id: str) -> str | None:
+    """Which section of a recipe file applies to ``env_id``: its own id, else its spec's ``family``
+    (``maze``, ``room``), else the ``"*"`` fallback; None when the file has none of them."""
+    from tolman.registry import get_spec
+
+    spec = get_spec(env_id)
+    bare = spec.id if spec is not None else env_id.rpartition(":")[2]
+    for key in (bare, spec.family if spec is not None else None, "*"):
+        if key is not None and key in data:
+            return key
+    return None
+
+
+def load_recipe(name_or_path: str, env_id: str) -> Recipe:
+    """Load and validate ``env_id``'s section of a recipe.
+
+    :raises ValueError: missing file, unreadable YAML, no section for ``env_id``, unknown keys, or a
+        ``*_class`` reference that does not import. The check happens before any env is built.
+    """
+    path = recipe_path(name_or_path)
+    try:
+        data = yaml.safe_load(path.read_text())
+    except (OSError, yaml.YAMLError) as exc:
+        raise ValueError(f"cannot read recipe {str(path)!r}: {str(exc).splitlines()[0]}") from None
+    if not isinstance(data, dict):
+        raise ValueError(f"recipe {str(path)!r} must be a mapping of env id -> settings")
+    section_name = section_key(data, env_id)
+    if section_name is None:
+        envs = ", ".join(str(k) for k in data if not str(k).startswith("."))
+        raise ValueError(f"recipe {name_or_path!r} has no section for {env_id!r}, its family or '*' (it has: {envs})")
+    section = data[section_name]
+    if not isinstance(section, dict):
+        raise ValueError(f"recipe {name_or_path!r}: section {section_name!r} must be a mapping")
+    where = f"recipe {name_or_path!r} [{section_name}]"
+    section = copy.deepcopy(section)
+    algo = str(section.get("algo", "RecurrentPPO"))
+    if algo not in _ALGOS:
+        raise ValueError(f"{where}: algo {algo!r} is not supported; known: {', '.join(_ALGOS)}")
+    if "policy" not in section:
+        raise ValueError(f"{where}: missing 'policy'")
+    hyperparams = {k: v for k, v in section.items() if k not in _TOLMAN_KEYS}
+    unknown = sorted(set(hyperparams) - _learner_params(algo))
+    if unknown:
+        raise ValueError(f"{where}: unknown {algo} keys {unknown}")
+    batch = hyperparams.get("batch_size")
+    if batch is not None and batch != ROLLOUT_BATCH and (isinstance(batch, bool) or not isinstance(batch, int)
+                                                        or batch < 2):
+        raise ValueError(f"{where}: batch_size must be an int >= 2 or {ROLLOUT_BATCH!r}, got {batch!r}")
+    minibatch = section.get("minibatch")
+    if minibatch is not None:
+        from tolman.agents.learners.sequence_buffer import MinibatchSpec
+
+        minibatch = MinibatchSpec.parse(minibatch, f"{where}: minibatch").to_dict()
+        if "batch_size" in hyperparams:
+            raise ValueError(f"{where}: minibatch replaces batch_size (sb3-contrib's contiguous slices); "
+                             "set only one of them")
+    threads = _merge_defaults("threads", section.get("threads"), _THREADS_KEYS, where)
+    for phase, value in threads.items():
+        _resolve_threads(value, f"{where}: threads.{phase}", allow_auto=phase == "update")
+    for key in ("seed", "device", "verbose", "tensorboard_log", "_init_setup_model"):
+        if key in hyperparams:
+            raise ValueError(f"{where}: {key!r} is set by the trainer, not the recipe")
+    policy_kwargs = section.get("policy_kwargs") or {}
+    env_kwargs = section.get("env_kwargs") or {}
+    for label, value in (("policy_kwargs", policy_kwargs), ("env_kwargs", env_kwargs)):
+        if not isinstance(value, dict):
+            raise ValueError(f"{where}: {label} must be a mapping, got {value!r}")
+    for key in ("reward", "shaping_gamma"):
+        if key in env_kwargs:
+            raise ValueError(f"{where}: env_kwargs.{key} is set by the schedule / the learner's gamma")
+    n_envs = section.get("n_envs")
+    if n_envs is not None and (isinstance(n_envs, bool) or not isinstance(n_envs, int) or n_envs < 1):
+        raise ValueError(f"{where}: n_envs must be a positive int, got {n_envs!r}")
+    recipe = Recipe(
+        name=name_or_path,
+        env_id=env_id,
+        algo=algo,
+        policy=str(section["policy"]),
+        hyperparams=hyperparams,
+        policy_kwargs=policy_kwargs,
+        env_kwargs=env_kwargs,
+        eval=_merge_defaults("eval", section.get("eval"), _EVAL_KEYS, where),
+        rnd=_merge_defaults("rnd", section.get("rnd"), _RND_KEYS, where),
+        n_envs=n_envs,
+        normalize=(_merge_defaults("normalize", section["normalize"], _NORMALIZE_KEYS, where)
+                   if section.get("normalize") is not None else None),
+        minibatch=minibatch,
+        threads=threads,
+        source=str(path),
+        section=str(section_name),
+    )
+    recipe.resolved_policy_kwargs()  # fail now on a bad class reference, not after the envs spawned
+    return recipe

@@ -1,0 +1,175 @@
+"""The resume decision: where a training session starts in its RUN_DIR.
+
+A RUN_DIR is fresh, complete (never re-run), or resumable from its newest *valid* checkpoint. Checkpoints newer
+than that one are unreadable; they are renamed ``*.corrupt`` (kept for inspection, never picked up again). The
+run's CSV timelines are rewound to the resume step: rows after it belong to a future that did not happen.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from tolman.agents.rundir.checkpoints import Checkpoint, find_valid_checkpoint, list_checkpoints
+from tolman.agents.rundir.files import canonical_json, read_csv
+from tolman.agents.rundir.lock import LOCK_NAME
+
+__all__ = ["IDENTITY", "ResumePoint", "read_manifest", "resume_point", "run_identity"]
+
+#: Config keys that make a RUN_DIR one run: resuming with any other value would splice two runs together.
+IDENTITY = ("env_id", "schedule", "seed", "steps", "recipe")
+
+
+def run_identity(config: Any) -> dict[str, Any]:
+    """The :data:`IDENTITY` values of a :class:`~tolman.agents.train.config.TrainConfig` (as the user gave them)."""
+    return {key: getattr(config, key) for key in IDENTITY}
+
+
+@dataclass(frozen=True)
+class ResumePoint:
+    """Where this session starts.
+
+    :ivar run_dir: the RUN_DIR.
+    :ivar old: the manifest of the earlier sessions; None for a fresh run.
+    :ivar ckpt: the checkpoint to continue from; None starts at step 0.
+    """
+
+    run_dir: Path
+    old: dict[str, Any] | None
+    ckpt: Checkpoint | None
+
+    @property
+    def start(self) -> int:
+        """``num_timesteps`` this session starts at."""
+        return self.ckpt.step if self.ckpt is not None else 0
+
+    @property
+    def complete(self) -> bool:
+        """The run already finished: nothing to train."""
+        return self.old is not None and self.old.get("status") == "complete"
+
+    def eval_rows(self) -> list[dict[str, Any]]:
+        """Earlier sessions' ``eval.csv`` rows up to the resume step."""
+        if self.old is None:
+            return []
+        return [r for r in read_csv(self.run_dir / "eval.csv") if int(r["step"]) <= self.start]
+
+    def progress_rows(self) -> list[dict[str, Any]]:
+        """Earlier sessions' ``progress.csv`` rows up to the resume step."""
+        if self.old is None:
+            return []
+        return [r for r in read_csv(self.run_dir / "progress.csv")
+                if int(float(r.get("time/total_timesteps") or 0)) <= self.start]
+
+    def checkpoints(self) -> list[str]:
+        """The manifest's checkpoint names that are still part of the timeline."""
+        if self.ckpt is None:
+            return []
+        return [c for c in (self.old or {}).get("checkpoints", [])
+                if int(c.removeprefix("step_").removesuffix(".zip")) <= self.start]
+
+
+def read_manifest(path: Path) -> dict[str, Any] | None:
+    """The manifest at ``path``; None if there is none.
+
+    :raises ValueError: it exists but does not read as JSON.
+    """
+    if not path.is_file():
+        return None
+    try:
+        return json.loads(path.read_text())
+    except (OSError, ValueError) as exc:
+        raise ValueError(f"cannot read {path}: {exc}; nothing was changed. Repair or restore it to --resume the "
+                         "run, or choose another --out") from None
+
+
+def _run_files(run_dir: Path) -> list[Path]:
+    """What RUN_DIR holds besides its lock file (which the lock itself creates)."""
+    if not run_dir.is_dir():
+        return []
+    return [p for p in run_dir.iterdir() if p.name != LOCK_NAME]
+
+
+def _refuse_files_without_manifest(run_dir: Path) -> None:
+    """A RUN_DIR with files but no manifest is never trained into, with or without ``resume``.
+
+    Its checkpoints may be the only copy of a long run, and without the manifest nothing says which run they
+    belong to (env, schedule, seed, steps, recipe); restarting from step 0 would overwrite them. The user decides.
+    """
+    files = _run_files(run_dir)
+    if not files:
+        return
+    checkpoints = list_checkpoints(run_dir)
+    if checkpoints:
+        raise ValueError(
+            f"{run_dir} holds {len(checkpoints)} checkpoint(s) (newest {checkpoints[0][1].name}) but no "
+            "manifest.json, so nothing says which run they belong to; nothing was changed. Restore manifest.json "
+            "and pass --resume, or move the RUN_DIR's files away (or choose another --out) to start a new run"
+        )
+    raise ValueError(f"{run_dir} exists and is not empty but has no manifest.json; nothing was changed; "
+                     "choose another --out")
+
+
+def _check_same_run(old: dict[str, Any], identity: dict[str, Any], run_dir: Path) -> None:
+    for key in IDENTITY:
+        if old.get("config", {}).get(key) != identity[key]:
+            raise ValueError(
+                f"{run_dir} holds a run with {key}={old.get('config', {}).get(key)!r}, not {identity[key]!r}; "
+                "resume it with the same arguments or choose another --out"
+            )
+
+
+def _check_same_env_kwargs(old: dict[str, Any], env_kwargs: dict[str, Any], run_dir: Path) -> None:
+    # A different max_episode_steps or obs size would splice two protocols into one timeline. Compared as the
+    # manifest stored them (tuples read back as lists, numpy values as numbers).
+    had = old.get("env", {}).get("kwargs")
+    if had is not None and canonical_json(had) != canonical_json(env_kwargs):
+        changed = sorted(k for k in {*had, *env_kwargs}
+                         if canonical_json(had.get(k)) != canonical_json(env_kwargs.get(k)))
+        raise ValueError(
+            f"{run_dir} was trained with env kwargs {', '.join(f'{k}={had.get(k)!r}' for k in changed)}, not "
+            f"{', '.join(f'{k}={env_kwargs.get(k)!r}' for k in changed)}; resume it with the same --env-kwargs "
+            "(and recipe env_kwargs) or choose another --out"
+        )
+
+
+def resume_point(run_dir: Path, identity: dict[str, Any], *, resume: bool, n_envs: int | None,
+                 env_kwargs: dict[str, Any] | None = None) -> ResumePoint:
+    """Decide where the session starts, and set aside checkpoints newer than the newest valid one.
+
+    :param identity: the :data:`IDENTITY` values of the requested run.
+    :param env_kwargs: the requested run's resolved env kwargs (recipe and user kwargs merged); None: not checked.
+    :param resume: the user asked to continue an existing run.
+    :param n_envs: the requested ``n_envs`` (None: whatever the run has).
+    :raises ValueError: the RUN_DIR holds another run, an existing run without ``resume``, a different
+        ``n_envs`` or different env kwargs, an unreadable manifest, or files but no manifest (with or without
+        ``resume``: it never restarts from step 0 over existing files).
+    """
+    old = read_manifest(run_dir / "manifest.json")
+    if old is None:
+        _refuse_files_without_manifest(run_dir)
+        return ResumePoint(run_dir, None, None)
+    if old.get("status") == "complete":
+        return ResumePoint(run_dir, old, None)
+    if not resume:
+        raise ValueError(
+            f"{run_dir} already holds a run (status {old.get('status')!r}); pass --resume to continue it "
+            "or choose another --out"
+        )
+    _check_same_run(old, identity, run_dir)
+    if n_envs is not None and n_envs != old.get("n_envs"):
+        raise ValueError(f"{run_dir} was trained with n_envs={old.get('n_envs')}; resume needs the same")
+    if env_kwargs is not None:
+        _check_same_env_kwargs(old, env_kwargs, run_dir)
+
+    ckpt = find_valid_checkpoint(run_dir)
+    if ckpt is None:
+        print(f"tolman: warning: no valid checkpoint in {run_dir}; restarting from step 0", file=sys.stderr)
+    start = ckpt.step if ckpt else 0
+    for step, path in list_checkpoints(run_dir):
+        if step > start:  # newer than the newest valid one, so unreadable: keep it for inspection, out of the way
+            path.rename(path.with_name(path.name + ".corrupt"))
+    return ResumePoint(run_dir, old, ckpt)

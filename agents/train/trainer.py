@@ -1,0 +1,423 @@
+"""``train()``: one RecurrentPPO run of one env under one reward schedule, into a self-describing RUN_DIR.
+
+RUN_DIR layout::
+
+    manifest.json             what ran (env, kwargs, schedule with resolved steps, recipe, seed, versions, git,
+                              hardware), its status, the actual step of every reward switch, measured steps/s
+    checkpoints/step_<N>.zip  periodic and final checkpoints (see :mod:`tolman.agents.rundir.checkpoints`)
+    eval.csv                  held-out evaluations: step, split, goal, success_rate, episode_length, return,
+                              n_episodes
+    progress.csv              SB3's training log (losses, unshaped rollout return and success, schedule stage)
+    .lock                     one writer per RUN_DIR (:mod:`tolman.agents.rundir.lock`)
+
+Every file is written atomically. ``resume=True`` continues from the newest valid checkpoint at the same
+schedule position (the stage comes from ``num_timesteps``); a complete run is never re-run, and files without a
+manifest are never trained over (:mod:`tolman.agents.train.resume`). SIGTERM/SIGINT stop at the next env step, write a
+checkpoint and mark the run ``interrupted`` (resumable); a dead env worker marks it ``failed``
+(:mod:`tolman.agents.train.vec_env_guard`).
+
+:func:`train` is an outline of named steps: the resume point (:func:`~tolman.agents.train.resume.resume_point`), the
+initial manifest (:func:`~tolman.agents.train.manifest.initial_manifest`, which documents the schema), the vec-env
+wrapper stack (:func:`build_vec_env_stack`, the place to add a wrapper), the callbacks, and learning under the
+signal handlers. Held-out evaluation is :class:`~tolman.agents.train.evaluation.HeldOutEvaluator`.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import math
+import sys
+import time
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import torch
+from stable_baselines3.common.callbacks import BaseCallback, CallbackList
+from stable_baselines3.common.logger import Logger
+from stable_baselines3.common.vec_env import VecEnv, VecNormalize
+
+from tolman.agents.learners.rnd import RNDCallback, RNDRewardWrapper
+from tolman.agents.rundir.checkpoints import Checkpoint, save_checkpoint
+from tolman.agents.rundir.files import atomic_write_json
+from tolman.agents.rundir.git_state import git_info
+from tolman.agents.rundir.lock import run_dir_lock
+from tolman.agents.train.callbacks import AtomicCSVWriter, EveryStepsCallback, ProgressCallback, StopFlagCallback
+from tolman.agents.train.config import TrainConfig
+from tolman.agents.train.envs import check_env_id, cpu_count, eval_split_for, learner_env_kwargs, make_vec_env
+from tolman.agents.train.evaluation import EVAL_COLUMNS, HeldOutEvaluator
+from tolman.agents.train.manifest import initial_manifest, now_iso, package_versions
+from tolman.agents.train.recipes import Recipe, load_recipe
+from tolman.agents.train.resume import ResumePoint, resume_point, run_identity
+from tolman.agents.train.schedule_callback import RewardScheduleCallback
+from tolman.agents.train.signals import stop_on_signals
+from tolman.agents.train.threads import ThreadSwitch
+from tolman.agents.train.transition_points import schedule_for_env
+from tolman.agents.train.vec_env_guard import EnvWorkerDied, worker_failure
+from tolman.schedules import Schedule
+from tolman.validation import positive_int
+
+# EVAL_COLUMNS is re-exported: eval.csv's columns are defined in tolman.agents.train.evaluation.
+__all__ = [
+    "EVAL_COLUMNS", "TrainConfig", "TrainResult", "build_vec_env_stack", "check_env_builds", "default_run_dir", "train",
+]
+
+
+@dataclass
+class TrainResult:
+    """What :func:`train` returns."""
+
+    run_dir: Path
+    status: str
+    num_timesteps: int
+    steps_per_s: float | None
+    manifest: dict[str, Any]
+
+
+def default_run_dir(env_id: str, schedule: str, seed: int) -> Path:
+    return Path("runs") / f"{env_id.replace('/', '-')}__{schedule}__{seed}"
+
+
+def _validate(cfg: TrainConfig) -> None:
+    if isinstance(cfg.steps, bool) or not isinstance(cfg.steps, int) or cfg.steps <= 0:
+        raise ValueError(f"steps must be a positive number of env steps, got {cfg.steps!r}")
+    if isinstance(cfg.seed, bool) or not isinstance(cfg.seed, int) or cfg.seed < 0:
+        raise ValueError(f"seed must be a non-negative int, got {cfg.seed!r}")
+    for name, allow_zero in (("n_envs", False), ("checkpoint_every", False), ("eval_every", True),
+                             ("eval_episodes", False), ("torch_threads", False)):
+        if getattr(cfg, name) is not None:  # None: the default
+            positive_int(name, getattr(cfg, name), allow_zero=allow_zero)
+    for name in ("ent_before", "ent_after"):
+        value = getattr(cfg, name)
+        if value is not None and not (isinstance(value, int | float) and value >= 0 and math.isfinite(value)):
+            raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
+    if cfg.device not in ("cpu", "cuda", "auto") and not str(cfg.device).startswith("cuda:"):
+        raise ValueError(f"device must be cpu, cuda or auto, got {cfg.device!r}")
+    if str(cfg.device).startswith("cuda") and not torch.cuda.is_available():
+        raise ValueError(f"device {cfg.device!r} requested but torch sees no CUDA device")
+    if cfg.vec_env not in ("subproc", "dummy"):
+        raise ValueError(f"vec_env must be 'subproc' or 'dummy', got {cfg.vec_env!r}")
+
+
+# ---------------------------------------------------------------------------------------------- run state
+
+
+class _Run:
+    """The mutable state of one training session: manifest, checkpoints, evaluator, model."""
+
+    def __init__(self, cfg: TrainConfig, schedule: Schedule, run_dir: Path, evaluator: HeldOutEvaluator) -> None:
+        self.cfg = cfg
+        self.schedule = schedule
+        self.run_dir = run_dir
+        self.evaluator = evaluator
+        self.manifest: dict[str, Any] = {}
+        self.model: Any = None
+        self.schedule_cb: RewardScheduleCallback | None = None
+        self.threads_cb: ThreadSwitch | None = None
+        self.progress_cb: ProgressCallback | None = None
+        self.rnd: RNDRewardWrapper | None = None
+        self.last_checkpoint_step: int | None = None
+        self.session: dict[str, Any] = {}
+
+    # ----------------------------------------------------------------- manifest
+    def write_manifest(self, **updates: Any) -> None:
+        self.manifest.update(updates)
+        if self.model is not None:
+            self.manifest["num_timesteps"] = int(self.model.num_timesteps)
+        if self.schedule_cb is not None:
+            self.manifest["stage_switches"] = list(self.schedule_cb.stage_switches)
+        if self.progress_cb is not None and getattr(self.progress_cb, "model", None) is not None:
+            rate = self.progress_cb.steps_per_s
+            if math.isfinite(rate):
+                self.session["steps_per_s"] = round(rate, 2)
+                self.session["end_step"] = int(self.model.num_timesteps)
+                self.manifest["steps_per_s"] = round(rate, 2)
+        if self.threads_cb is not None:
+            self.manifest["threads"] = self.threads_cb.used
+        self.manifest["updated_at"] = now_iso()
+        if self.session:  # a session's wall time is updated_at - started_at, whatever stopped it
+            self.session["updated_at"] = self.manifest["updated_at"]
+        atomic_write_json(self.run_dir / "manifest.json", self.manifest)
+
+    # ----------------------------------------------------------------- checkpoints and evaluation
+    def checkpoint(self, model: Any) -> None:
+        if self.last_checkpoint_step == model.num_timesteps:
+            return
+        with self._paused():
+            state = {
+                "stage_switches": list(self.schedule_cb.stage_switches) if self.schedule_cb else [],
+                "steps": self.cfg.steps,
+                "schedule": self.schedule.to_dict(),
+            }
+            path = save_checkpoint(
+                model, self.run_dir, state, rnd_state=self.rnd.state_dict() if self.rnd else None,
+                vecnormalize=model.get_vec_normalize_env(),
+            )
+            self.last_checkpoint_step = int(model.num_timesteps)
+            checkpoints = [c for c in self.manifest.get("checkpoints", []) if c != path.name]
+            self.write_manifest(checkpoints=[*checkpoints, path.name])
+
+    def evaluate(self, model: Any) -> None:
+        with self._paused():
+            self.evaluator.evaluate(model)
+
+    @contextmanager
+    def _paused(self) -> Iterator[None]:
+        """Time spent here is not training time: steps/s leaves it out."""
+        t0 = time.perf_counter()
+        try:
+            yield
+        finally:
+            if self.progress_cb is not None:
+                self.progress_cb.paused_s += time.perf_counter() - t0
+
+    def result(self, status: str) -> TrainResult:
+        return TrainResult(
+            run_dir=self.run_dir,
+            status=status,
+            num_timesteps=int(self.model.num_timesteps),
+            steps_per_s=self.manifest.get("steps_per_s"),
+            manifest=dict(self.manifest),
+        )
+
+
+
+# ---------------------------------------------------------------------------------------------- steps of train()
+
+
+def _device(requested: str) -> str:
+    if requested == "auto":
+        return "cuda" if torch.cuda.is_available() else "cpu"
+    return requested
+
+
+def _begin_session(
+    cfg: TrainConfig, env_id: str, env_kwargs: dict[str, Any], recipe: Recipe, schedule: Schedule,
+    point: ResumePoint, device: str,
+) -> _Run:
+    """The session's run state, with the initial manifest written (status ``running``)."""
+    split = eval_split_for(env_id)
+    if split.split == "train":
+        print(f"tolman: warning: {env_id} has no held-out eval split; evaluating on the training env "
+              "(recorded as eval_env.eval_on_training_env in the manifest)", file=sys.stderr)
+    evaluator = HeldOutEvaluator(
+        split, env_kwargs, episodes=int(cfg.eval_episodes or recipe.eval["episodes"]),
+        deterministic=bool(recipe.eval["deterministic"]), seed=cfg.seed + 1_000_003,
+        csv_path=point.run_dir / "eval.csv", rows=point.eval_rows(),
+    )
+    run = _Run(cfg, schedule, point.run_dir, evaluator)
+    run.session = {"started_at": now_iso(), "start_step": point.start, "end_step": point.start, "steps_per_s": None,
+                   "git": git_info(), "versions": package_versions()}
+    n_envs = int(point.old["n_envs"]) if point.old is not None else int(cfg.n_envs or recipe.n_envs or cpu_count())
+    run.manifest = initial_manifest(
+        cfg, identity=run_identity(cfg), env_id=env_id, env_kwargs=env_kwargs, eval_split=split, schedule=schedule,
+        recipe=recipe, n_envs=n_envs, device=device, point=point, session=run.session,
+    )
+    run.write_manifest()
+    return run
+
+
+def build_vec_env_stack(
+    run: _Run, env_id: str, env_kwargs: dict[str, Any], recipe: Recipe, point: ResumePoint,
+) -> VecEnv:
+    """The training VecEnv, innermost first: the envs (each in an UnshapedMonitor) → RND bonus → VecNormalize.
+
+    This is the place to add a wrapper. The envs are built in the mode the schedule is in at the resume step
+    (RewardScheduleCallback's first-episode contract); wrapper state (RND, VecNormalize statistics) is restored
+    from the checkpoint.
+    """
+    cfg, schedule, ckpt = run.cfg, run.schedule, point.ckpt
+    if schedule.intrinsic not in (None, "rnd"):
+        raise ValueError(f"schedule {cfg.schedule!r} asks for unknown intrinsic reward {schedule.intrinsic!r}")
+    venv = make_vec_env(env_id, {**env_kwargs, "reward": schedule.mode_at(point.start)},
+                        int(run.manifest["n_envs"]), vec_env=cfg.vec_env, start_method=cfg.start_method)
+    try:
+        if schedule.intrinsic == "rnd":
+            run.rnd = RNDRewardWrapper(venv, seed=cfg.seed, **dict(recipe.rnd))
+            if ckpt is not None and ckpt.rnd_state is not None:
+                run.rnd.load_state_dict(ckpt.rnd_state)
+            venv = run.rnd
+        if recipe.normalize is not None:
+            # Below the model, above RND and the Monitors: the learner sees normalised rewards, the logs do not.
+            if ckpt is not None and ckpt.vecnormalize is not None:
+                ckpt.vecnormalize.set_venv(venv)
+                venv = ckpt.vecnormalize
+            else:
+                venv = VecNormalize(venv, gamma=recipe.gamma, **recipe.normalize)
+    except BaseException:
+        venv.close()
+        raise
+    return venv
+
+
+def _build_model(run: _Run, venv: VecEnv, recipe: Recipe, ckpt: Checkpoint | None, device: str) -> Any:
+    cfg = run.cfg
+    algo = recipe.algo_class()  # RecurrentPPO, or SequencePPO when the recipe sets minibatch
+    if ckpt is None:
+        model = algo(
+            recipe.policy, venv, seed=cfg.seed, device=device, verbose=0,
+            policy_kwargs=recipe.resolved_policy_kwargs(), **recipe.learner_kwargs(venv.num_envs),
+        )
+    else:
+        model = algo.load(ckpt.path, env=venv, device=device)  # keeps minibatch and its order seed
+        # The saved _last_obs belongs to the old processes' episodes; None makes learn() reset the new envs
+        # (in the mode the schedule is in at this step) and zero the LSTM state.
+        model._last_obs = None
+        # Fresh episodes after a resume, not a replay of the ones the run already saw.
+        model.set_random_seed(cfg.seed + ckpt.step)
+        run.last_checkpoint_step = ckpt.step
+    run.model = model
+    return model
+
+
+def _attach_logger(model: Any, run_dir: Path, progress_rows: list[dict[str, Any]]) -> None:
+    """progress.csv (continued from the resume point) and, when tensorboard is installed, its event files."""
+    formats: list[Any] = [AtomicCSVWriter(run_dir / "progress.csv", progress_rows)]
+    if importlib.util.find_spec("tensorboard") is not None:  # optional dependency
+        from stable_baselines3.common.logger import TensorBoardOutputFormat
+
+        formats.append(TensorBoardOutputFormat(str(run_dir / "tensorboard")))
+    model.set_logger(Logger(folder=str(run_dir), output_formats=formats))
+
+
+def _callbacks(run: _Run, recipe: Recipe, point: ResumePoint, extra: Sequence[BaseCallback]) -> list[BaseCallback]:
+    """The trainer's hooks, in order: thread switch, reward schedule, RND, checkpoints, evaluation, progress, then
+    ``extra``."""
+    cfg, schedule = run.cfg, run.schedule
+    run.schedule_cb = RewardScheduleCallback(
+        schedule, stage_switches=run.manifest["stage_switches"], ent_before=cfg.ent_before, ent_after=cfg.ent_after,
+    )
+    run.progress_cb = ProgressCallback(
+        cfg.steps, lambda n: f"{schedule.stage_at(n)}:{schedule.mode_at(n)}", enabled=cfg.progress
+    )
+    rollout = recipe.n_steps * int(run.manifest["n_envs"])
+    checkpoint_every = cfg.checkpoint_every or max(rollout, cfg.steps // 10)
+    eval_every = cfg.steps // 10 if cfg.eval_every is None else cfg.eval_every
+    threads = recipe.torch_threads()
+    if cfg.torch_threads is not None:  # the option keeps meaning "threads while the envs step"
+        threads["rollout_threads"] = cfg.torch_threads
+    run.threads_cb = ThreadSwitch(**threads)
+    hooks: list[BaseCallback] = [run.threads_cb, run.schedule_cb]
+    if run.rnd is not None:
+        hooks.append(RNDCallback(run.rnd))
+    hooks.append(EveryStepsCallback(checkpoint_every, run.checkpoint))
+    if eval_every > 0:
+        # The untrained policy is evaluated once, at step 0; a resume continues on the eval_every grid rather than
+        # evaluating at its checkpoint step (off the grid, and up to 60k env steps in the mazes per resume).
+        at_zero = point.start == 0 and not run.evaluator.has_step(0)
+        hooks.append(EveryStepsCallback(max(eval_every, 1), run.evaluate, at_start=at_zero))
+    hooks.append(run.progress_cb)
+    hooks.extend(extra)
+    return hooks
+
+
+def _learn(run: _Run, hooks: list[BaseCallback], rollout: int, resumed: bool) -> TrainResult:
+    """Train to the budget (or to a stop signal), then the final evaluation and checkpoint."""
+    cfg, model = run.cfg, run.model
+    with stop_on_signals("checkpointing at the next env step") as stop:
+        hooks = [*hooks, StopFlagCallback(lambda: stop["signal"] is not None)]
+        remaining = max(cfg.steps - model.num_timesteps, 0)
+        if remaining > 0:
+            model.learn(
+                total_timesteps=remaining, callback=CallbackList(hooks), reset_num_timesteps=not resumed,
+                log_interval=max(1, min(2048, cfg.steps // 20) // rollout), progress_bar=False,
+            )
+        if stop["signal"] is not None:
+            run.checkpoint(model)
+            run.write_manifest(status="interrupted", resumable=True, interrupted_by=stop["signal"])
+            print(f"tolman: stopped by {stop['signal']} at step {model.num_timesteps}; checkpoint written, "
+                  f"continue with --resume", file=sys.stderr)
+            return run.result("interrupted")
+    run.evaluate(model)
+    run.checkpoint(model)
+    run.write_manifest(status="complete", resumable=False, finished_at=now_iso())
+    return run.result("complete")
+
+
+# ---------------------------------------------------------------------------------------------- train
+
+
+def train(config: TrainConfig, *, callbacks: Sequence[BaseCallback] = ()) -> TrainResult:
+    """Train (or resume) the run ``config`` describes; see the module docstring for what RUN_DIR holds.
+
+    :param callbacks: extra SB3 callbacks, run after the trainer's own (which include the reward schedule).
+
+    :raises ValueError: bad configuration (unknown env / schedule / recipe, negative steps, env kwargs the env
+        rejects, an ``out`` that is a file, a RUN_DIR that holds a different run, an existing run without
+        ``resume``), before any env worker is started or any file written. Its subclass
+        :class:`~tolman.agents.rundir.lock.RunDirLocked`: another process is training the RUN_DIR.
+    :raises tolman.agents.train.vec_env_guard.EnvWorkerDied: an env worker died; the run is marked ``failed``.
+    """
+    cfg = config
+    _validate(cfg)
+    env_id = check_env_id(cfg.env_id) or cfg.env_id  # the registered id; cfg.env_id may be "module:Id"
+    recipe = load_recipe(cfg.recipe, env_id)
+    schedule = schedule_for_env(cfg.schedule, env_id, cfg.steps)
+    run_dir = Path(cfg.out) if cfg.out is not None else default_run_dir(cfg.env_id, cfg.schedule, cfg.seed)
+    env_kwargs = learner_env_kwargs(env_id, recipe.gamma, recipe.env_kwargs, cfg.env_kwargs)
+    check_env_builds(env_id, {**env_kwargs, "reward": schedule.stages[0]})
+    recipe.learner_kwargs(cfg.n_envs or recipe.n_envs or cpu_count())  # a minibatch.count that can't fit fails now
+
+    with run_dir_lock(run_dir):  # one writer per RUN_DIR, from the first read of it to the last write
+        point = resume_point(run_dir, run_identity(cfg), resume=cfg.resume, n_envs=cfg.n_envs, env_kwargs=env_kwargs)
+        if point.complete:
+            return _already_complete(point)
+        torch.set_num_threads(cfg.torch_threads or int(recipe.torch_threads()["rollout_threads"]))
+        device = _device(cfg.device)
+        run = _begin_session(cfg, env_id, env_kwargs, recipe, schedule, point, device)
+        return _run_session(run, env_id, env_kwargs, recipe, point, device, callbacks)
+
+
+def check_env_builds(env_id: str, kwargs: dict[str, Any]) -> None:
+    """Build one env with the final ``kwargs`` in this process and close it, before any file or worker exists.
+
+    A kwarg the env rejects would otherwise surface as a ``ConnectionResetError`` from the workers, its real
+    error buried in their interleaved tracebacks, with a manifest already written.
+
+    :raises ValueError: the env's own error (e.g. gym.make's ``TypeError`` for an unknown kwarg), on one line.
+    """
+    try:
+        env = gym.make(env_id, **kwargs)
+    except Exception as exc:  # whatever the constructor raises is the answer to "do these kwargs work"
+        reason = str(exc).strip().splitlines()[0] if str(exc).strip() else ""
+        raise ValueError(f"{env_id} cannot be built with these env kwargs: {type(exc).__name__}: {reason}") from None
+    env.close()
+
+
+def _already_complete(point: ResumePoint) -> TrainResult:
+    old = point.old or {}
+    print(f"tolman: {point.run_dir} is already complete at step {old.get('num_timesteps')}; not re-running",
+          file=sys.stderr)
+    return TrainResult(point.run_dir, "complete", int(old.get("num_timesteps", 0)), old.get("steps_per_s"), old)
+
+
+def _run_session(
+    run: _Run, env_id: str, env_kwargs: dict[str, Any], recipe: Recipe, point: ResumePoint, device: str,
+    callbacks: Sequence[BaseCallback],
+) -> TrainResult:
+    """Envs, model, logger and hooks, then learn; whatever ends the session is recorded in the manifest."""
+    venv: VecEnv | None = None
+    try:
+        venv = build_vec_env_stack(run, env_id, env_kwargs, recipe, point)
+        model = _build_model(run, venv, recipe, point.ckpt, device)
+        _attach_logger(model, run.run_dir, point.progress_rows())
+        hooks = _callbacks(run, recipe, point, callbacks)
+        return _learn(run, hooks, rollout=recipe.n_steps * venv.num_envs, resumed=point.ckpt is not None)
+    except BaseException as exc:
+        # Anything that ends the run here (a bug, an env crash, a second Ctrl-C) leaves a manifest that says so;
+        # earlier checkpoints stay valid, so the run can still be resumed.
+        error = f"{type(exc).__name__}: {exc}"
+        dead = worker_failure(venv, exc)  # a dead worker surfaces as a bare EOFError/BrokenPipeError: name it
+        if dead is not None:
+            error = f"{dead} ({error})"
+        run.write_manifest(status="failed", resumable=True, error=error[:2000])
+        if dead is not None:
+            raise EnvWorkerDied(f"{dead}; {run.run_dir} is marked failed, continue it with --resume") from exc
+        raise
+    finally:
+        run.evaluator.close()
+        if venv is not None:
+            venv.close()
