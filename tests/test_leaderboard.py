@@ -35,6 +35,16 @@ def head_sha() -> str:
                           check=True).stdout.strip()
 
 
+
+def _stages(schedule: str) -> list[str]:
+    """The stages the trainer stores for the fixture's schedule names (as parse_schedule gives them)."""
+    if schedule.lower().startswith("s2d") or schedule.lower().startswith("sparse>dense"):
+        return ["sparse", "dense"]
+    if schedule.lower().startswith("d2s"):
+        return ["dense", "sparse"]
+    return ["sparse"] if schedule == "rnd" else [schedule]
+
+
 def fake_run(root: Path, schedule: str, seed: int, success: list[float], *, env: str = "Tolman/CrossMaze-v0",
              kwargs: dict[str, Any] | None = None, steps: int = 100, status: str = "complete",
              lengths: list[float] | None = None, sharpness: list[tuple[int, float]] | None = None,
@@ -51,7 +61,7 @@ def fake_run(root: Path, schedule: str, seed: int, success: list[float], *, env:
         "env": {"id": env, "kwargs": {**kwargs, "obs_width": 57, "obs_height": 32, "shaping_gamma": 0.99},
                 "max_episode_steps": 20000},
         "recipe": {"env_kwargs": {"obs_width": 57, "obs_height": 32}, "hyperparams": {"gamma": 0.99}},
-        "schedule": {"spec": schedule, "switch_steps": switch},
+        "schedule": {"spec": schedule, "stages": _stages(schedule), "switch_steps": switch},
         "stage_switches": [{"stage": 1, "mode": "dense", "step": t + d, "env": e} for t in switch
                            for e, d in enumerate((0, 7))],
         "git": {"sha": sha, "dirty": dirty}, "versions": {"tolman": "0.1.0"},
@@ -269,6 +279,37 @@ def test_board_statistics_and_probability_of_improvement(tmp_path: Path) -> None
     for metric in ("success_rate", "episode_length", "success_auc"):  # shorter episodes count as better
         assert poi[(metric, "sparse")]["probability"] == 1.0 and poi[(metric, "sparse")]["ci_low"] == 1.0
     assert "sharpness" not in {m for m, _ in poi}  # no direction, no probability of improvement
+
+
+def test_s2d_is_read_from_the_stored_stages_not_the_spec_spelling(tmp_path: Path) -> None:
+    """``S2D-C1`` and ``sparse>dense@10`` train as S2D, so they are compared against the baselines as S2D; a
+    3-stage schedule that ends sparse is not S2D (before: ``startswith("s2d")`` on the spec string)."""
+    for seed in range(3):
+        fake_run(tmp_path, "sparse", seed, [0.0, 0.1 * seed])
+        fake_run(tmp_path, "S2D-C1", seed, [0.0, 0.5 + 0.1 * seed])
+        fake_run(tmp_path, "sparse>dense@10", seed, [0.0, 0.6 + 0.1 * seed])
+    runs, _ = collect([tmp_path])
+    assert {r["schedule"]: r["stages"] for r in runs} == {"sparse": "sparse", "S2D-C1": "sparse>dense",
+                                                          "sparse>dense@10": "sparse>dense"}
+    board = build_board(runs, reps=200)
+    pairs = {(r["method"], r["baseline"]) for r in board.poi if r["metric"] == "success_rate"}
+    assert pairs == {("S2D-C1", "sparse"), ("sparse>dense@10", "sparse")}
+    with pytest.raises(ValueError, match="stages"):  # a runs.csv from before the column: refused, not guessed
+        build_board([{k: v for k, v in r.items() if k != "stages"} for r in runs], reps=200)
+
+
+def test_a_default_variant_kwarg_and_none_are_one_cell(tmp_path: Path) -> None:
+    """A cross-maze run that names no ``held_out_goal`` holds out goal 2, so it pools with one that names 2
+    (before: ``{}`` and ``{"held_out_goal": 2}`` were two cells); a kwarg at its default is dropped."""
+    fake_run(tmp_path, "dense", 0, [0.0, 0.5], kwargs={})
+    fake_run(tmp_path, "dense", 1, [0.0, 0.7], kwargs={"held_out_goal": 2})
+    fake_run(tmp_path, "dense", 2, [0.0, 0.9], kwargs={"held_out_goal": 2, "obs_mode": "rgb"})
+    fake_run(tmp_path, "dense", 3, [0.0, 0.9], kwargs={"held_out_goal": 1})
+    runs, _ = collect([tmp_path])
+    assert [r["kwargs"] for r in runs] == ['{"held_out_goal":2}'] * 3 + ['{"held_out_goal":1}']
+    board = build_board(runs, reps=200)
+    cells = {r["kwargs"]: r["n_runs"] for r in board.rows if r["metric"] == "success_rate"}
+    assert cells == {'{"held_out_goal":2}': 3, '{"held_out_goal":1}': 1}
 
 
 def test_cli_aggregates_are_recomputed_from_runs_csv_alone(tmp_path: Path,

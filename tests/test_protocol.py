@@ -119,9 +119,9 @@ class _Idle:
 
 
 def _evaluate_fake(tmp_path: Path, **limits: int) -> dict[str, dict[str, str]]:
-    split = EvalSplit(_CYCLE, {}, "eval", per_goal=True)
+    split = EvalSplit(_CYCLE, {}, "eval", per_goal=True, held_out_kwarg="held_out_goal")
     evaluator = HeldOutEvaluator(split, {}, episodes=3, deterministic=False, seed=0, csv_path=tmp_path / "eval.csv",
-                                 tight_limit=10, **limits)
+                                 tight_limit=10, held_out_goal=2, **limits)
     _GoalCycleEnv.steps_taken = 0
     try:
         evaluator.evaluate(_Idle())

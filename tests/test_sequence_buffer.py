@@ -427,7 +427,7 @@ def test_paper_recipe_stays_stock_and_default_deals_chunks() -> None:
         paper = load_recipe("paper", env_id)  # the paper's learner: sb3-contrib's own minibatches
         assert paper.minibatch is None and paper.algo_class() is RecurrentPPO
         assert "minibatch" not in paper.learner_kwargs(8)
-        default = load_recipe("default", env_id)  # the re-tuned default (README, "Re-tuning the default")
+        default = load_recipe("default", env_id)  # the re-tuned default (docs/training.md, "Re-tuning the default")
         assert default.algo_class() is SequencePPO and "batch_size" not in default.learner_kwargs(8)
         assert default.learner_kwargs(8)["minibatch"] == {"sequences": "chunks", "length": 32, "count": 4}
         assert default.hyperparams["n_epochs"] == 4

@@ -168,3 +168,13 @@ def test_tolman_train_on_the_user_maze(tmp_path: Path) -> None:
     assert list((out / "checkpoints").glob("step_*.zip"))
     rows = (out / "eval.csv").read_text().splitlines()
     assert len(rows) > 1 and {"0", "1", "2"} <= {r.split(",")[2] for r in rows[1:]}
+
+
+def test_the_evaluator_is_told_the_held_out_goal_not_left_to_ask_the_env() -> None:
+    """The split resolves the held-out goal from the run's kwargs and the env's default (before: the evaluator
+    read it back from a live env with ``get_attr`` and turned any error into None)."""
+    cross = eval_split_for("Tolman/CrossMaze-v0")
+    assert cross.held_out_kwarg == "held_out_goal"
+    assert cross.held_out_goal("Tolman/CrossMaze-v0", {}) == 2
+    assert cross.held_out_goal("Tolman/CrossMaze-v0", {"held_out_goal": 0, "obs_width": 32}) == 0
+    assert eval_split_for("Tolman/RoomSeen-v0").held_out_goal("Tolman/RoomSeen-v0", {}) is None

@@ -7,8 +7,9 @@ episodes. Marked slow: ``python -m pytest -m slow``; CI runs it after the fast s
 BUDGET: 150k steps, seed 0. Measured 2026-12-16 with the re-tuned default (shuffled 32-step chunks, 4 minibatches,
 4 epochs; rooms lr 5e-4, entropy 0.03): trained 0.440 vs random 0.060 of 200 episodes, 17 min 23 s wall with two
 other training runs sharing the 2 cores (about 8 min alone, from the tuning runs' 300-380 steps/s per core). The
-same recipe's held-out success at 150k over seeds 0-2 is 0.47 / 0.45 / 0.35 (README, "Re-tuning the default"), so
-the 0.11 this test needs leaves a wide margin. The previous default measured 0.335 (seeds 1, 2: 0.340, 0.325).
+same recipe's held-out success at 150k over seeds 0-2 is 0.47 / 0.45 / 0.35 (docs/training.md, "Re-tuning the
+default"), so the 0.11 this test needs leaves a wide margin. The previous default measured 0.335 (seeds 1, 2:
+0.340, 0.325).
 """
 
 from __future__ import annotations

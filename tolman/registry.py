@@ -17,7 +17,7 @@ import gymnasium as gym
 from tolman.spec import EvalSplit, MazeSpec, TransitionBudget
 
 __all__ = ["BUILTIN_SPECS", "check_ids", "default_env_kwargs", "env_accepts", "env_constructor", "env_ids", "get_spec",
-           "register", "register_envs", "register_specs", "resolve_env_id", "specs"]
+           "register", "register_envs", "register_specs", "resolve_env_id", "specs", "variant_kwargs"]
 
 _MAZE_BUDGET = TransitionBudget(total_steps=10_000_000, c_points=(1_000_000, 2_000_000, 3_000_000))
 _ROOM_BUDGET = TransitionBudget(total_steps=1_000_000, c_points=(50_000, 100_000, 250_000))
@@ -28,9 +28,10 @@ BUILTIN_SPECS: tuple[MazeSpec, ...] = (
     MazeSpec(
         "Tolman/CrossMaze-v0", "tolman.mazes.cross_maze:CrossMazeEnv", 20_000,  # the paper's "Maximum # of Steps"
         # All three goals, reported per goal and as trained / held-out groups.
-        EvalSplit(kwargs={"split": "eval"}, split="eval", per_goal=True),
+        EvalSplit(kwargs={"split": "eval"}, split="eval", per_goal=True, held_out_kwarg="held_out_goal"),
         family="maze", budget=_MAZE_BUDGET,
         summary="Tolman's cross maze: three goal arms behind a curtain, goal 2 held out",
+        variant_keys=("held_out_goal",),
     ),
     MazeSpec(
         "Tolman/Playroom-v0", "tolman.mazes.playroom:PlayroomEnv", 20_000,
@@ -177,6 +178,24 @@ def default_env_kwargs(env_id: str) -> dict[str, Any]:
     params = _constructor_parameters(env_id) or {}
     defaults = {name: p.default for name, p in params.items() if p.default is not inspect.Parameter.empty}
     return {**defaults, **(gym.spec(resolve_env_id(env_id)).kwargs or {})}
+
+
+def variant_kwargs(env_id: str, kwargs: Mapping[str, Any]) -> dict[str, Any]:
+    """``kwargs`` resolved against ``env_id``'s defaults: what makes this env differ from the id as registered.
+
+    A kwarg equal to its default is dropped (it names the same env), except the spec's
+    :attr:`~tolman.spec.MazeSpec.variant_keys`, which are always present with the default filled in. So
+    ``{}`` and ``{"held_out_goal": 2}`` both resolve to ``{"held_out_goal": 2}`` for the cross maze: one
+    leaderboard cell, one paper row. An id this process has not registered is returned unchanged (sorted).
+    """
+    env_id = resolve_env_id(env_id)
+    if env_id not in _SPECS:
+        return dict(sorted(kwargs.items()))
+    defaults = default_env_kwargs(env_id)
+    keys = _SPECS[env_id].variant_keys
+    resolved = {k: v for k, v in kwargs.items() if k in keys or k not in defaults or defaults[k] != v}
+    resolved.update({k: defaults[k] for k in keys if k not in resolved and k in defaults})
+    return dict(sorted(resolved.items()))
 
 
 def specs() -> list[MazeSpec]:

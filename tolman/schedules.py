@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import bisect
 import re
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from decimal import Decimal, InvalidOperation
 from typing import Any
@@ -37,6 +37,7 @@ __all__ = [
     "INTRINSIC_STAGES",
     "STAGE_MODES",
     "Schedule",
+    "is_sparse_to_dense",
     "parse_schedule",
     "parse_steps",
     "uses_c_points",
@@ -69,6 +70,13 @@ _C_NAME = re.compile(r"^(s2d|d2s)-c([123])$")
 # Sign is captured (not rejected by the regex) so "-5" gets a "negative" message, not "unparsable".
 _STEPS = re.compile(r"^([+-]?)(\d+(?:\.\d*)?|\.\d+)(?:e([+-]?\d+))?([kmg]?)$")
 _SUFFIX = {"": 1, "k": 10**3, "m": 10**6, "g": 10**9}
+
+
+def is_sparse_to_dense(stages: Sequence[str]) -> bool:
+    """Whether ``stages`` are an S2D schedule's: sparse first, dense at the end (``s2d-cK``, ``s2d@T``,
+    ``sparse>dense@T``, in any spelling). The one definition of "S2D": the leaderboard compares these against
+    every other schedule, reading the stages a run's manifest stored, never the spec string."""
+    return len(stages) > 1 and stages[0] == "sparse" and stages[-1] == "dense"
 
 
 @dataclass(frozen=True)
@@ -111,6 +119,11 @@ class Schedule:
                 raise ValueError(
                     f"schedule {self.name!r}: switch steps must be strictly increasing, got {prev} then {nxt}"
                 )
+
+    @property
+    def is_sparse_to_dense(self) -> bool:
+        """An S2D schedule (:func:`is_sparse_to_dense` of its stages)."""
+        return is_sparse_to_dense(self.stages)
 
     @property
     def num_stages(self) -> int:

@@ -8,6 +8,7 @@ spread over several tables (transition points, held-out splits, recipe sections)
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -42,12 +43,15 @@ class EvalSplit:
     :ivar kwargs: kwargs added to the training env's (e.g. ``split="eval"``).
     :ivar split: the label in eval.csv's ``split`` column (``"train"``: no held-out split).
     :ivar per_goal: also report each ``info["goal_index"]`` separately (CrossMaze's three goals).
+    :ivar held_out_kwarg: the env kwarg that names the goal never trained on (CrossMaze: ``held_out_goal``);
+        eval.csv groups per-goal episodes into ``train`` and ``held_out`` by its resolved value.
     """
 
     env_id: str | None = None
     kwargs: dict[str, Any] = field(default_factory=dict)
     split: str = "eval"
     per_goal: bool = False
+    held_out_kwarg: str | None = None
 
     @classmethod
     def training_env(cls) -> EvalSplit:
@@ -60,7 +64,19 @@ class EvalSplit:
 
     def resolved(self, train_id: str) -> EvalSplit:
         """This split with ``env_id`` filled in (``train_id`` when it evaluates on the training id)."""
-        return EvalSplit(self.env_id or train_id, dict(self.kwargs), self.split, self.per_goal)
+        return EvalSplit(self.env_id or train_id, dict(self.kwargs), self.split, self.per_goal, self.held_out_kwarg)
+
+    def held_out_goal(self, train_id: str, env_kwargs: Mapping[str, Any]) -> int | None:
+        """The goal a run with these training ``env_kwargs`` holds out: its :attr:`held_out_kwarg` as given,
+        else the env's default; None for a split without one."""
+        if self.held_out_kwarg is None:
+            return None
+        if self.held_out_kwarg in env_kwargs:
+            return int(env_kwargs[self.held_out_kwarg])
+        from tolman.registry import default_env_kwargs  # the registry imports this module
+
+        default = default_env_kwargs(train_id).get(self.held_out_kwarg)
+        return None if default is None else int(default)
 
 
 @dataclass(frozen=True)
@@ -77,6 +93,9 @@ class MazeSpec:
     :ivar budget: the paper's budget and transition points; None means C1–C3 are
         :data:`DEFAULT_C_FRACTIONS` of ``--steps``.
     :ivar summary: one line for docs and tables.
+    :ivar variant_keys: constructor kwargs that name the task variant (CrossMaze: ``held_out_goal``). A run's
+        leaderboard cell always shows them, its default filled in, so a run that names none and one that names
+        the default are one cell (:func:`tolman.registry.variant_kwargs`).
     """
 
     id: str
@@ -87,6 +106,7 @@ class MazeSpec:
     family: str = "maze"
     budget: TransitionBudget | None = None
     summary: str = ""
+    variant_keys: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         if not isinstance(self.id, str) or not self.id or ":" in self.id:
@@ -105,5 +125,7 @@ class MazeSpec:
             raise ValueError(f"kwargs must be a dict, got {self.kwargs!r}")
         if not isinstance(self.family, str) or not self.family or self.family == "*":
             raise ValueError(f"family must be a non-empty name other than '*', got {self.family!r}")
+        if not isinstance(self.variant_keys, tuple) or not all(isinstance(k, str) for k in self.variant_keys):
+            raise ValueError(f"variant_keys must be a tuple of kwarg names, got {self.variant_keys!r}")
         if self.budget is not None and not isinstance(self.budget, TransitionBudget):
             raise ValueError(f"budget must be a TransitionBudget or None, got {self.budget!r}")

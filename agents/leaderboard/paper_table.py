@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from tolman.agents.leaderboard.tables import schedule_order
-from tolman.registry import default_env_kwargs
+from tolman.registry import variant_kwargs
 
 __all__ = ["COMPARISON_COLUMNS", "PAPER_BUDGET", "PAPER_ROWS", "PaperRow", "comparison", "paper_row"]
 
@@ -74,9 +74,8 @@ def paper_row(env: str, kwargs: str | Mapping[str, Any], split: str) -> PaperRow
     """
     given = json.loads(kwargs) if isinstance(kwargs, str) and kwargs else dict(kwargs or {})
     rows = [row for row in PAPER_ROWS if row.env == env and row.split == split]
-    defaults = default_env_kwargs(env) if rows else {}  # a paper row names a Tolman id
-    for row in rows:
-        if {**defaults, **given} == {**defaults, **row.kwargs}:
+    for row in rows:  # a paper row names a Tolman id, so both sides resolve against its defaults
+        if variant_kwargs(env, given) == variant_kwargs(env, row.kwargs):
             return row
     return None
 

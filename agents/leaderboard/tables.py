@@ -30,6 +30,8 @@ import numpy as np
 from tolman.agents.leaderboard.stats import DEFAULT_REPS, iqm_estimates, poi_estimates
 from tolman.agents.rundir.git_state import tree_id
 from tolman.agents.rundir.results import EVAL_METRICS, RunResults, find_run_dirs, read_run, to_float
+from tolman.registry import variant_kwargs as registry_variant_kwargs
+from tolman.schedules import is_sparse_to_dense
 
 __all__ = ["BOARD_COLUMNS", "CURVE_COLUMNS", "METRICS", "POI_COLUMNS", "RUN_COLUMNS", "Board", "build_board",
            "cell_key", "code_version", "collect", "is_s2d", "run_row", "schedule_order", "variant_kwargs"]
@@ -37,7 +39,7 @@ __all__ = ["BOARD_COLUMNS", "CURVE_COLUMNS", "METRICS", "POI_COLUMNS", "RUN_COLU
 #: Metric -> direction: +1 higher is better, -1 lower is better, 0 no direction (no probability of improvement).
 METRICS: dict[str, int] = {"success_rate": 1, "success_tight": 1, "success_auc": 1, "episode_length": -1,
                            "episode_length_median": -1, "return": 1, "sharpness": 0}
-RUN_COLUMNS = ("run", "run_dir", "status", "env", "kwargs", "split", "recipe", "schedule", "switch_steps",
+RUN_COLUMNS = ("run", "run_dir", "status", "env", "kwargs", "split", "recipe", "schedule", "stages", "switch_steps",
                "switched_at", "seed", "steps", "num_timesteps", "max_episode_steps", "final_step", "n_episodes",
                "n_unfinished", *METRICS, "wall_s", "code_version", "git_sha", "git_dirty", "tolman_version")
 BOARD_COLUMNS = ("env", "kwargs", "split", "recipe", "schedule", "steps", "n_runs", "n_incomplete", "metric", "iqm",
@@ -56,9 +58,23 @@ def schedule_order(schedule: str) -> tuple[int, str]:
                                                                                           schedule)
 
 
-def is_s2d(schedule: str) -> bool:
-    """An S2D variant: ``s2d-c1..3`` or ``s2d@T``."""
-    return schedule.startswith("s2d")
+def is_s2d(row: Mapping[str, Any]) -> bool:
+    """Whether a ``runs.csv`` row is an S2D run, from the stages its manifest stored (``stages`` column;
+    :func:`tolman.schedules.is_sparse_to_dense`), never from the spec's spelling.
+
+    :raises ValueError: a runs.csv written before the ``stages`` column.
+    """
+    if "stages" not in row:
+        raise ValueError(f"runs.csv row {row.get('run')!r} has no 'stages' column (written by an older tolman); "
+                         "regenerate it from the RUN_DIRs: tolman leaderboard RUN_DIR ...")
+    return is_sparse_to_dense([s for s in str(row["stages"] or "").split(">") if s])
+
+
+def _stages(manifest: Mapping[str, Any]) -> str:
+    """The run's reward stages as its manifest stored them (``sparse>dense``); empty for a manifest without."""
+    stored = manifest.get("schedule")
+    stages = stored.get("stages") if isinstance(stored, Mapping) else None
+    return ">".join(str(s) for s in stages) if isinstance(stages, list | tuple) else ""
 
 
 def _dumps(value: Any) -> str:
@@ -67,15 +83,19 @@ def _dumps(value: Any) -> str:
 
 def variant_kwargs(manifest: Mapping[str, Any]) -> dict[str, Any]:
     """The env kwargs that make this run's env differ from its recipe's: everything the training envs got, less
-    the recipe's own ``env_kwargs`` and ``shaping_gamma`` where it is the learner's γ (always, unless overridden)."""
-    kwargs = dict(manifest.get("env", {}).get("kwargs", {}))
+    the recipe's own ``env_kwargs`` and ``shaping_gamma`` where it is the learner's γ (always, unless overridden),
+    resolved against the env's defaults (:func:`tolman.registry.variant_kwargs`: a cross-maze run that names no
+    ``held_out_goal`` and one that names 2 are one cell)."""
+    env = manifest.get("env", {}) or {}
+    kwargs = dict(env.get("kwargs", {}))
     recipe = manifest.get("recipe", {}) or {}
     for key, value in (recipe.get("env_kwargs") or {}).items():
         if kwargs.get(key) == value:
             kwargs.pop(key)
     if "shaping_gamma" in kwargs and kwargs["shaping_gamma"] == (recipe.get("hyperparams") or {}).get("gamma"):
         kwargs.pop("shaping_gamma")
-    return kwargs
+    env_id = env.get("id") or (manifest.get("config") or {}).get("env_id")
+    return registry_variant_kwargs(str(env_id), kwargs) if env_id else kwargs
 
 
 def _one_code_version(git: Mapping[str, Any], versions: Mapping[str, Any]) -> str:
@@ -148,7 +168,7 @@ def run_row(results: RunResults) -> dict[str, Any]:
         "run": m.get("run_name", results.run_dir.name), "run_dir": str(results.run_dir), "status": results.status,
         "env": (m.get("env") or {}).get("id", config.get("env_id")), "kwargs": _dumps(variant_kwargs(m)),
         "split": f"{split}/{results.goal}" if results.goal else (split or ""),
-        "recipe": config.get("recipe"), "schedule": config.get("schedule"),
+        "recipe": config.get("recipe"), "schedule": config.get("schedule"), "stages": _stages(m),
         "switch_steps": ";".join(str(t) for t in (m.get("schedule") or {}).get("switch_steps", [])),
         "switched_at": _switched_at(m), "seed": m.get("seed", config.get("seed")),
         "steps": m.get("steps", config.get("steps")), "num_timesteps": m.get("num_timesteps"),
@@ -294,8 +314,9 @@ def _improvement(cells: Mapping[tuple[tuple[str, str, str, str], str], Sequence[
                 continue
             values = {s: [direction * v for v in (_value(r, metric) for r in rows) if v is not None]
                       for s, rows in schedules.items()}
-            for method in sorted((s for s in values if is_s2d(s) and values[s]), key=schedule_order):
-                for baseline in sorted((s for s in values if not is_s2d(s) and values[s]), key=schedule_order):
+            s2d = {s: all(is_s2d(r) for r in rows) for s, rows in schedules.items()}
+            for method in sorted((s for s in values if s2d[s] and values[s]), key=schedule_order):
+                for baseline in sorted((s for s in values if not s2d[s] and values[s]), key=schedule_order):
                     wanted.append((key, metric, method, baseline, values[method], values[baseline]))
     estimates = poi_estimates([(w[4], w[5]) for w in wanted], reps=reps, seed=seed + 1)
     rows_out = []

@@ -18,10 +18,11 @@ is simply added to the sparse reward) rather than Burda's two heads, which Recur
 One head makes the intrinsic return episodic: ending an episode forfeits the bonus of every later step, so a
 positive bonus pays the agent to avoid ending episodes. Burda et al. use a non-episodic intrinsic value for exactly
 that reason. On RoomSeen, where touching either object ends the episode, it collapses the policy to spinning in
-place (held-out success 0-0.075 at coef 0.5 and 5, 2 seeds each; README, "RND on the rooms"). ``terminal_bootstrap``
-restores the non-episodic reading at terminations: the terminating step also gets ``coef * gamma * E[intrinsic
-return]``, the running mean of the normalised non-episodic intrinsic return, i.e. what the episode's continuation
-would have been worth on average. Truncations need nothing: the learner already bootstraps them with its value.
+place (held-out success 0-0.075 at coef 0.5 and 5, 2 seeds each; docs/training.md, "RND on the rooms").
+``terminal_bootstrap`` restores the non-episodic reading at terminations: the terminating step also gets
+``coef * gamma * E[intrinsic return]``, the running mean of the normalised non-episodic intrinsic return, i.e.
+what the episode's continuation would have been worth on average. Truncations need nothing: the learner already
+bootstraps them with its value.
 """
 
 from __future__ import annotations

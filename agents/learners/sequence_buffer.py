@@ -3,7 +3,7 @@
 Why: sb3-contrib's ``RecurrentRolloutBuffer.get`` does not shuffle. It rotates the index array at one random
 split and yields contiguous env-major slices, so a minibatch smaller than the rollout is one or two envs' few
 episodes, and per-minibatch advantage normalisation inflates their noise (sb3-contrib issues #299 and #303; on
-RoomSeen it collapsed learning, see the README). Here each epoch deals the rollout's *sequences* at random into
+RoomSeen it collapsed learning, see docs/training.md). Here each epoch deals the rollout's *sequences* at random into
 ``count`` minibatches, as CleanRL's ``ppo_atari_lstm`` does with whole env rollouts and RLlib and Sample Factory
 do with fixed-length chunks.
 

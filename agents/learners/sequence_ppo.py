@@ -6,7 +6,7 @@ count: 1}`` trains exactly as ``batch_size: rollout`` does (tested to 1e-5).
 
 Its policy runs each minibatch's LSTMs as one fused ``nn.LSTM`` call per sequence set instead of sb3-contrib's
 per-time-step loop (:func:`lstm_over_pieces`): exact, because the buffer splits sequences at every episode start,
-and on RoomSeen chunked minibatches it cuts the update's time by about a quarter (measured in the README).
+and on RoomSeen chunked minibatches it cuts the update's time by about a quarter (measured in docs/training.md).
 
 Orders are seeded by ``(seed, num_timesteps)`` at each update, so two epochs draw different orders, a fixed seed
 gives the same orders, and a run resumed from a checkpoint draws the orders an uninterrupted run would have.

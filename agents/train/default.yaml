@@ -1,7 +1,7 @@
 # tolman's CPU-efficient recipe: the same learner (sb3-contrib's RecurrentPPO, as SequencePPO: only its minibatches
 # differ) made cheap per step.
 #
-# Why each change (measured with `tolman bench train` and on RoomSeen, see the README):
+# Why each change (measured with `tolman bench train` and on RoomSeen, see docs/training.md):
 # * CompactCNN (16-32 filters, 128 features) instead of NatureCNN (32-64-64, 512): the conv stack and its dense
 #   layer are most of a forward/backward pass on a CPU.
 # * Actor and critic LSTMs of 128 (sb3-contrib's default: two of 256).
@@ -11,7 +11,7 @@
 #   chunks (each from its stored LSTM state) at random into 4 minibatches, for 4 epochs: 16 gradient steps per
 #   rollout. sb3-contrib's own minibatches are contiguous env-major slices (one env's few episodes), which
 #   collapsed learning on RoomSeen, so the previous default took the whole rollout as one batch for 8 epochs
-#   (8 gradient steps); this one learns as well per step at about 0.4x the wall time (README, "Re-tuning the
+#   (8 gradient steps); this one learns as well per step at about 0.4x the wall time (docs/training.md, "Re-tuning the
 #   default": 3 seeds each). More aggressive updates (8 minibatches of 16-step chunks, or lr 5e-4) collapsed to
 #   a policy that touches nothing with entropy 0.01; the rooms take lr 5e-4 with entropy 0.03 (below).
 # * torch runs one thread in rollouts and 1 or all cores in updates (`threads`, the default of every recipe).
@@ -45,7 +45,7 @@ maze: &maze
   eval: {episodes: 12, deterministic: false}
   rnd: {coef: 0.5}
 
-# Rooms. Measured on RoomSeen (README, "Learning per step" and "Re-tuning the default"):
+# Rooms. Measured on RoomSeen (docs/training.md, "Learning per step" and "Re-tuning the default"):
 # * minibatch (see the header). With sb3-contrib's contiguous batches of 128 or 256 (lr 2.5e-4 or 3e-4, entropy
 #   0.01-0.05, with or without reward normalisation or a separate critic CNN) the policy collapsed within 30-50k
 #   steps to touching nothing (success 0); shuffled 32-step chunks in 4 minibatches do not.
@@ -71,7 +71,7 @@ room: &room
     net_arch: [64]
   n_envs: 8
   eval: {episodes: 40, deterministic: false}
-  # RND (schedule rnd), README "RND on the rooms": coef 5 and 0.5 without the terminal bootstrap (recipes.py)
+  # RND (schedule rnd), docs/training.md "RND on the rooms": coef 5 and 0.5 without the terminal bootstrap (recipes.py)
   # collapsed to touching nothing (held-out success 0-0.075, 2 seeds each); 0.5 with it: 0.325 / 0.325.
   rnd: {coef: 0.5}
 

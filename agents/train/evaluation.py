@@ -243,6 +243,8 @@ class HeldOutEvaluator:
     :param rows: rows of earlier sessions of the run (already rewound to the resume point), kept in front.
     :param episode_limit: evaluation episode limit (default :data:`DEFAULT_EPISODE_LIMIT`).
     :param tight_limit: limit of ``success_tight`` (default :data:`DEFAULT_TIGHT_LIMIT`).
+    :param held_out_goal: the goal the run never trains on (:meth:`tolman.spec.EvalSplit.held_out_goal`), for
+        the ``train`` / ``held_out`` goal groups of a per-goal split; None: no such groups.
     """
 
     def __init__(
@@ -257,8 +259,10 @@ class HeldOutEvaluator:
         rows: Sequence[dict[str, Any]] = (),
         episode_limit: int | None = None,
         tight_limit: int | None = None,
+        held_out_goal: int | None = None,
     ) -> None:
         self.split = split
+        self.held_out_goal = held_out_goal if split.per_goal else None
         self.protocol = eval_protocol(split, env_kwargs, episodes, deterministic=deterministic,
                                       episode_limit=episode_limit, tight_limit=tight_limit)
         self.env_kwargs = {**env_kwargs, **split.kwargs, "reward": "sparse",
@@ -284,7 +288,7 @@ class HeldOutEvaluator:
         cut_at = limits.episode_limit if limits.episode_limit < limits.max_episode_steps else None
         results = evaluate(model, venv, self.episodes, deterministic=self.deterministic, seed=self.seed,
                            cut_at=cut_at)
-        self.rows.extend(eval_rows(step, self.split, results, self._held_out_goal(), self.protocol))
+        self.rows.extend(eval_rows(step, self.split, results, self.held_out_goal, self.protocol))
         atomic_write_csv(self.csv_path, self.rows, EVAL_COLUMNS)
 
     def _eval_venv(self) -> VecEnv:
@@ -292,14 +296,6 @@ class HeldOutEvaluator:
             self._venv = make_vec_env(self.split.env_id, self.env_kwargs, self.protocol.lanes, vec_env="dummy",
                                       monitor=False)
         return self._venv
-
-    def _held_out_goal(self) -> int | None:
-        if not self.split.per_goal or self._venv is None:
-            return None
-        try:
-            return int(self._venv.get_attr("held_out_goal", indices=[0])[0])
-        except (AttributeError, TypeError, ValueError):
-            return None
 
     def close(self) -> None:
         """Close the eval venv (idempotent)."""

@@ -37,7 +37,7 @@ room: &room
   ent_coef: 0.1
   vf_coef: 0.5
   eval: {episodes: 40, deterministic: false}
-  # RND (schedule rnd), README "RND on the rooms", measured with the default recipe: coef 5 and 0.5 without the
+  # RND (schedule rnd), docs/training.md "RND on the rooms", measured with the default recipe: coef 5 and 0.5 without the
   # terminal bootstrap (recipes.py) collapsed to touching nothing (held-out success 0-0.075, 2 seeds each); 0.5
   # with it: 0.325 / 0.325. The paper's ViZDoom baseline is NGU, which tolman does not have.
   rnd: {coef: 0.5}

@@ -59,7 +59,8 @@ _RND_KEYS = {
     "n_epochs": 1,
     "batch_size": 256,
     # On: a positive bonus with one episodic value head pays the agent to avoid ending episodes, which collapsed
-    # RoomSeen to spinning in place (README, "RND on the rooms"); the bootstrap restores Burda's non-episodic reading.
+    # RoomSeen to spinning in place (docs/training.md, "RND on the rooms"); the bootstrap restores Burda's
+    # non-episodic reading.
     "terminal_bootstrap": True,
 }
 

@@ -207,6 +207,7 @@ def _begin_session(
         split, env_kwargs, episodes=int(cfg.eval_episodes or recipe.eval["episodes"]),
         deterministic=bool(recipe.eval["deterministic"]), seed=cfg.seed + 1_000_003,
         csv_path=point.run_dir / "eval.csv", rows=point.eval_rows(),
+        held_out_goal=split.held_out_goal(env_id, env_kwargs),
     )
     run = _Run(cfg, schedule, point.run_dir, evaluator)
     run.session = {"started_at": now_iso(), "start_step": point.start, "end_step": point.start, "steps_per_s": None,
