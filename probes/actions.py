@@ -17,14 +17,18 @@ import numpy as np
 
 from tolman.agents.rundir.files import atomic_write_csv
 from tolman.maze_env import TolmanEnv
-from tolman.probes.loader import ProbeRun
+from tolman.probes.defaults import ACTIONS_CSV
+from tolman.probes.loader import ProbeRun, as_run
 from tolman.probes.metrics import action_frequency
 from tolman.probes.plots import colours, mark_transitions, plt, save_figure
 from tolman.probes.trajectory import play_episodes
+from tolman.validation import positive_int
 
-__all__ = ["COLUMNS", "action_names", "action_frequencies"]
+__all__ = ["COLUMNS", "CSV", "action_frequencies", "action_names", "probe"]
 
 COLUMNS = ("step", "action", "name", "frequency", "n_episodes")
+#: The table this probe writes into ``RUN_DIR/probes/``.
+CSV = ACTIONS_CSV
 #: Action meanings of every tolman maze (README: 0 forward, 1 turn left, 2 turn right).
 TOLMAN_ACTIONS = ("forward", "left", "right")
 
@@ -36,11 +40,19 @@ def action_names(env: Any) -> list[str]:
     return [f"action {a}" for a in range(n)]
 
 
+def probe(run: ProbeRun | str | Path, checkpoints: str = "all", *, episodes: int = 3, seed: int = 0,
+          split: str = "train", progress: bool = True) -> list[dict[str, Any]]:
+    """``tolman probe actions RUN_DIR --checkpoints CHECKPOINTS`` on one run (a :class:`ProbeRun` or a RUN_DIR),
+    the other options at their defaults unless given: the rows, written with the plot into ``RUN_DIR/probes``."""
+    run = as_run(run)
+    return action_frequencies(run, run.select(checkpoints), episodes=episodes, seed=seed, split=split,
+                              progress=progress)
+
+
 def action_frequencies(run: ProbeRun, steps: Sequence[int], *, episodes: int = 3, seed: int = 0,
                        split: str = "train", progress: bool = True) -> list[dict[str, Any]]:
     """Rows per (checkpoint, action), written with the plot into ``RUN_DIR/probes``."""
-    if episodes < 1:
-        raise ValueError(f"--episodes must be >= 1, got {episodes}")
+    positive_int("--episodes", episodes)
     env = run.make_env(split)
     try:
         names = action_names(env)
@@ -52,7 +64,7 @@ def action_frequencies(run: ProbeRun, steps: Sequence[int], *, episodes: int = 3
                       "n_episodes": episodes} for a, f in enumerate(freq)]
     finally:
         env.close()
-    atomic_write_csv(run.probe_dir / "action_frequency.csv", rows, COLUMNS)
+    atomic_write_csv(run.probe_dir / CSV, rows, COLUMNS)
     plot_stacked(run.probe_dir / "action_frequency.png", run, rows)
     return rows
 

@@ -92,12 +92,7 @@ def _random_episode(run: Any, steps: int, seed: int) -> Any:
         ep = Episode([], [], [], [], [], [], np.zeros(2), False)
         for _ in range(steps):
             action = int(rng.integers(3))
-            ep.obs.append(obs)
-            ep.actions.append(action)
-            ep.positions.append(info["agent_pos"])
-            ep.yaws.append(info["agent_yaw"])
-            ep.goal_index.append(info["goal_index"])
-            ep.goal_pos.append(info["goal_pos"])
+            ep.add_step(obs, action, info)
             obs, _, terminated, truncated, info = env.step(action)
             if terminated or truncated:
                 break
@@ -141,10 +136,10 @@ def measure_rnn_distance_speed(n_checkpoints: int = 20, steps: int = 3000, basel
 
 def _run(args: argparse.Namespace) -> int:
     from tolman.agents.rundir.files import atomic_write_csv
+    from tolman.validation import positive_int
 
     for name in ("checkpoints", "steps", "baseline_checkpoints", "torch_threads"):
-        if getattr(args, name) < 1:
-            raise ValueError(f"--{name.replace('_', '-')} must be a positive int, got {getattr(args, name)}")
+        positive_int(f"--{name.replace('_', '-')}", getattr(args, name))
     row = measure_rnn_distance_speed(args.checkpoints, args.steps, min(args.baseline_checkpoints, args.checkpoints),
                                      args.seed, args.torch_threads)
     print(f"rnn-distance: {row.checkpoints} checkpoints x {row.trajectory_steps} steps in {row.fast_s} s "

@@ -1,6 +1,9 @@
 """``tolman probe <name> RUN_DIR [RUN_DIR …]``: argument parsing and the per-run loop; the work is in the probe
 modules. Each probe writes into ``RUN_DIR/probes/``; given several RUN_DIRs it also writes comparison plots into
 ``--out``. ``tolman probe all`` runs every probe with its defaults.
+
+The one-table probes (``rnn-distance``, ``actions``, ``map-decoding``, ``sharpness``) run each RUN_DIR through
+their module's ``probe()``, the function ``tolman sweep`` calls too (``agents/sweep/probes.py``).
 """
 
 from __future__ import annotations
@@ -28,9 +31,9 @@ def _runs(args: argparse.Namespace) -> list[ProbeRun]:
     import torch
 
     from tolman.probes.loader import load_run
+    from tolman.validation import positive_int
 
-    if args.torch_threads < 1:
-        raise ValueError(f"--torch-threads must be >= 1, got {args.torch_threads}")
+    positive_int("--torch-threads", args.torch_threads)
     # One intra-op thread: on a small shared CPU more threads spin against each other (measured: see
     # TrainConfig.torch_threads).
     torch.set_num_threads(args.torch_threads)
@@ -102,9 +105,9 @@ def _rnn_distance(args: argparse.Namespace) -> int:
     traj = _trajectories(args, runs)
     results = []
     for run in runs:
-        rows = rnn_probe.rnn_distance(run, traj, run.select(args.checkpoints), progress=_progress(args),
-                                      keep_states=not args.no_states)
-        _print(f"{run.name}: wrote {run.probe_dir / 'rnn_distance.csv'}", rows, rnn_probe.COLUMNS)
+        rows = rnn_probe.probe(run, args.checkpoints, trajectory=traj, keep_states=not args.no_states,
+                               progress=_progress(args))
+        _print(f"{run.name}: wrote {run.probe_dir / rnn_probe.CSV}", rows, rnn_probe.COLUMNS)
         results.append((run, rows))
     if out := _compare(args, runs):
         rnn_probe.plot(out / "rnn_distance.png", results, traj)
@@ -119,9 +122,9 @@ def _actions(args: argparse.Namespace) -> int:
     runs = _runs(args)
     results = []
     for run in runs:
-        rows = actions_probe.action_frequencies(run, run.select(args.checkpoints), episodes=args.episodes,
-                                                seed=args.seed, split=args.split, progress=_progress(args))
-        _print(f"{run.name}: wrote {run.probe_dir / 'action_frequency.csv'}", rows, ("step", "name", "frequency"))
+        rows = actions_probe.probe(run, args.checkpoints, episodes=args.episodes, seed=args.seed, split=args.split,
+                                   progress=_progress(args))
+        _print(f"{run.name}: wrote {run.probe_dir / actions_probe.CSV}", rows, ("step", "name", "frequency"))
         results.append((run, rows))
     if out := _compare(args, runs):
         print(f"wrote {actions_probe.plot_comparison(out / 'action_frequency.png', results)}")
@@ -156,7 +159,6 @@ def _heatmap(args: argparse.Namespace) -> int:
 
 def _map_decoding(args: argparse.Namespace) -> int:
     from tolman.probes import map_decoding as decoding_probe
-    from tolman.probes.trajectory import check_compatible
 
     runs = _runs(args)
     data = decoding_probe.decoding_dataset(runs[0], episodes=args.episodes, seed=args.seed, split=args.split,
@@ -165,10 +167,9 @@ def _map_decoding(args: argparse.Namespace) -> int:
         print(f"all runs decode the episodes of {runs[0].name} ({runs[0].probe_dir / 'decoding_episodes.npz'})")
     results = []
     for run in runs:
-        check_compatible(data, run)
-        rows = decoding_probe.map_decoding(run, data, run.select(args.checkpoints), folds=args.folds, seed=args.seed,
-                                           progress=_progress(args))
-        _print(f"{run.name}: wrote {run.probe_dir / 'map_decoding.csv'}", rows, decoding_probe.COLUMNS)
+        rows = decoding_probe.probe(run, args.checkpoints, dataset=data, folds=args.folds, seed=args.seed,
+                                    progress=_progress(args))
+        _print(f"{run.name}: wrote {run.probe_dir / decoding_probe.CSV}", rows, decoding_probe.COLUMNS)
         results.append((run, rows))
     if out := _compare(args, runs):
         print(f"wrote {decoding_probe.plot(out / 'map_decoding.png', results)}")
@@ -217,9 +218,9 @@ def _sharpness(args: argparse.Namespace) -> int:
     runs = _runs(args)
     results = []
     for run in runs:
-        rows = sharpness_probe.sharpness_rows(run, run.select(args.checkpoints), rho=args.rho, batch=_batch(args),
-                                              term=args.term, progress=_progress(args))
-        _print(f"{run.name}: wrote {run.probe_dir / 'sharpness.csv'}", rows, sharpness_probe.COLUMNS)
+        rows = sharpness_probe.probe(run, args.checkpoints, rho=args.rho, batch=_batch(args), term=args.term,
+                                     progress=_progress(args))
+        _print(f"{run.name}: wrote {run.probe_dir / sharpness_probe.CSV}", rows, sharpness_probe.COLUMNS)
         results.append((run, rows))
     if out := _compare(args, runs):
         print(f"wrote {sharpness_probe.plot(out / 'sharpness.png', results)}")

@@ -33,6 +33,7 @@ from tolman.atomic import write_bytes_atomic
 from tolman.probes.loader import ProbeRun
 from tolman.probes.plots import colours, mark_transitions, panel_title, plt, save_figure
 from tolman.probes.trajectory import Episode, play_episodes
+from tolman.validation import positive_int
 
 __all__ = ["ARM_COLUMNS", "ArmAxis", "HeatmapResult", "arm_axes", "first_arm", "heatmaps", "most_frequent_path"]
 
@@ -157,8 +158,8 @@ def heatmaps(run: ProbeRun, steps: Sequence[int], *, episodes: int = 10, seed: i
              ) -> tuple[list[HeatmapResult], list[dict[str, Any]], np.ndarray]:
     """Play, bin, draw and write (see the module docstring); returns the results, the arm-choice rows and the
     plain map the figures are drawn on."""
-    if episodes < 1 or bins_per_cell < 1:
-        raise ValueError(f"--episodes and --bins-per-cell must be >= 1, got {episodes} and {bins_per_cell}")
+    positive_int("--episodes", episodes)
+    positive_int("--bins-per-cell", bins_per_cell)
     env = run.make_env(split)
     out = run.probe_dir / "heatmap"
     results: list[HeatmapResult] = []

@@ -14,8 +14,6 @@ into memory and the file is left as it was.
 from __future__ import annotations
 
 import json
-import pickle
-import re
 import sys
 import zipfile
 from collections.abc import Iterator, Sequence
@@ -26,6 +24,7 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
+import torch
 from gymnasium import spaces
 from sb3_contrib import RecurrentPPO
 from stable_baselines3.common.preprocessing import is_image_space, is_image_space_channels_first
@@ -33,15 +32,15 @@ from stable_baselines3.common.vec_env import VecTransposeImage
 from tqdm import tqdm
 
 import tolman  # noqa: F401  (registers the Tolman/* ids)
-from tolman.agents.rundir.checkpoints import list_checkpoints
+from tolman.agents.rundir.checkpoints import (
+    MODEL_MEMBERS,
+    check_archive,
+    list_checkpoints,
+    read_vecnormalize,
+    step_in_name,
+)
 
-__all__ = ["Agent", "CheckpointError", "ProbeRun", "Transition", "learner_observation_space", "load_run"]
-
-_NAME = re.compile(r"^step_(\d+)\.zip$")
-#: Members every SB3 model zip has; a zip without them is not a checkpoint.
-_REQUIRED = ("data", "policy.pth")
-#: VecNormalize statistics saved inside a checkpoint by ``tolman train`` (see ``agents/rundir/checkpoints.py``).
-_VECNORM = "tolman_vecnormalize.pkl"
+__all__ = ["Agent", "CheckpointError", "ProbeRun", "Transition", "as_run", "learner_observation_space", "load_run"]
 
 
 class CheckpointError(ValueError):
@@ -74,6 +73,16 @@ class Agent:
         if self.vecnormalize is not None and getattr(self.vecnormalize, "norm_obs", False):
             return self.vecnormalize.normalize_obs(obs)
         return obs
+
+    def obs_tensor(self, obs: Any) -> Any:
+        """Raw env observations (one or a batch) as the policy's input tensor: :meth:`prepare_obs`, then
+        ``policy.obs_to_tensor`` (channel-first images, batch dimension)."""
+        return self.model.policy.obs_to_tensor(self.prepare_obs(obs))[0]
+
+    def zero_state(self) -> tuple[torch.Tensor, torch.Tensor]:
+        """A zero ``(h, c)`` LSTM state for one env, ``(layers, 1, hidden)`` each: the state before a rollout."""
+        zeros = torch.zeros(self.model.policy.lstm_hidden_state_shape, dtype=torch.float32)
+        return zeros, zeros.clone()
 
     def normalize_reward(self, reward: np.ndarray) -> np.ndarray:
         """Rewards scaled as the learner saw them (VecNormalize's ``norm_reward``), else unchanged."""
@@ -203,18 +212,13 @@ class ProbeRun:
             on observation/action spaces other than this run's env.
         """
         path = self.checkpoint_path(checkpoint) if isinstance(checkpoint, int) else Path(checkpoint)
-        match = _NAME.match(path.name)
-        step = int(match.group(1)) if match else -1
+        step = step_in_name(path)
+        step = -1 if step is None else step
         try:
+            # The checkpoint format's own validation (agents/rundir/checkpoints.py), with the members a model needs:
+            # a probe loads the model, so a zip without tolman's training state (a bare SB3 save) is probed too.
             with zipfile.ZipFile(path) as archive:
-                bad = archive.testzip()  # CRC of every member: catches truncation and bit rot
-                if bad is not None:
-                    raise zipfile.BadZipFile(f"member {bad!r} fails its CRC check")
-                names = set(archive.namelist())
-                missing = [m for m in _REQUIRED if m not in names]
-                if missing:
-                    raise zipfile.BadZipFile(f"missing {', '.join(missing)}")
-                vecnormalize = pickle.loads(archive.read(_VECNORM)) if _VECNORM in names else None
+                vecnormalize = read_vecnormalize(archive, check_archive(archive, MODEL_MEMBERS))
             model = RecurrentPPO.load(path, device="cpu", print_system_info=False)
         except Exception as exc:  # any failure to read means "not a usable checkpoint"
             raise CheckpointError(f"checkpoint {path} is unreadable ({_one_line(exc)})") from None
@@ -323,3 +327,8 @@ def load_run(run_dir: str | Path) -> ProbeRun:
     if not found:
         raise ValueError(f"RUN_DIR {run_dir} has no checkpoints (checkpoints/step_<N>.zip)")
     return ProbeRun(run_dir, manifest, sorted(found))
+
+
+def as_run(run: ProbeRun | str | Path) -> ProbeRun:
+    """``run`` itself, or :func:`load_run` of the RUN_DIR it names (what each probe's ``probe()`` takes)."""
+    return run if isinstance(run, ProbeRun) else load_run(run)

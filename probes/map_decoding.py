@@ -24,15 +24,34 @@ from typing import Any
 import torch
 
 from tolman.agents.rundir.files import atomic_write_csv
-from tolman.probes.loader import Agent, ProbeRun
+from tolman.probes.defaults import MAP_DECODING_CSV
+from tolman.probes.loader import Agent, ProbeRun, as_run
 from tolman.probes.metrics import decode
 from tolman.probes.plots import colours, mark_transitions, plt, save_figure
 from tolman.probes.replay import actor_states
-from tolman.probes.trajectory import Trajectory, play_episodes
+from tolman.probes.trajectory import Trajectory, check_compatible, play_episodes
 
-__all__ = ["COLUMNS", "decoding_dataset", "map_decoding", "random_init_agent"]
+__all__ = ["COLUMNS", "CSV", "decoding_dataset", "map_decoding", "probe", "random_init_agent"]
 
 COLUMNS = ("step", "r2_position", "goal_accuracy", "n_samples", "goal_chance", "n_episodes", "network")
+#: The table this probe writes into ``RUN_DIR/probes/``.
+CSV = MAP_DECODING_CSV
+
+
+def probe(run: ProbeRun | str | Path, checkpoints: str = "all", *, dataset: Trajectory | None = None,
+          episodes: int = 40, seed: int = 0, split: str = "train", folds: int = 5,
+          progress: bool = True) -> list[dict[str, Any]]:
+    """``tolman probe map-decoding RUN_DIR --checkpoints CHECKPOINTS`` on one run (a :class:`ProbeRun` or a
+    RUN_DIR), the other options at their defaults unless given: the rows, written with the plot.
+
+    :param dataset: the episodes to decode (another run's, for a comparison), or None: this run's
+        :func:`decoding_dataset` (``episodes``, ``seed``, ``split``).
+    """
+    run = as_run(run)
+    if dataset is None:
+        dataset = decoding_dataset(run, episodes=episodes, seed=seed, split=split, progress=progress)
+    check_compatible(dataset, run)
+    return map_decoding(run, dataset, run.select(checkpoints), folds=folds, seed=seed, progress=progress)
 
 
 def decoding_dataset(run: ProbeRun, *, episodes: int = 40, seed: int = 0, split: str = "train",
@@ -90,7 +109,7 @@ def map_decoding(run: ProbeRun, dataset: Trajectory, steps: Sequence[int], *, fo
 
     rows = [row(random_init_agent(run.load_newest(), run.seed), "random init")]
     rows += [row(agent, "checkpoint") for agent in run.iter_load(steps, "map-decoding", progress)]
-    atomic_write_csv(run.probe_dir / "map_decoding.csv", rows, COLUMNS)
+    atomic_write_csv(run.probe_dir / CSV, rows, COLUMNS)
     plot(run.probe_dir / "map_decoding.png", [(run, rows)])
     return rows
 

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import io
 import textwrap
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -14,7 +13,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
-from tolman.atomic import write_bytes_atomic  # noqa: E402
+from tolman.agents.rundir.files import save_figure as _save_figure  # noqa: E402
 from tolman.probes.loader import Transition  # noqa: E402
 
 __all__ = ["Series", "colours", "curve_figure", "mark_transitions", "panel_title", "save_figure"]
@@ -44,11 +43,9 @@ def colours() -> list[str]:
 
 
 def save_figure(fig: Any, path: Path, dpi: int = DPI) -> Path:
-    """Write ``fig`` as PNG atomically and close it."""
-    buffer = io.BytesIO()
-    fig.savefig(buffer, format="png", dpi=dpi)
-    plt.close(fig)
-    return write_bytes_atomic(Path(path), buffer.getvalue())
+    """Write ``fig`` as PNG atomically and close it (:func:`tolman.agents.rundir.files.save_figure` at the probes'
+    :data:`DPI`)."""
+    return _save_figure(fig, path, dpi=dpi)
 
 
 def mark_transitions(ax: Any, transitions: Sequence[Transition], colour: str = "0.3", label: str | None = None) -> None:

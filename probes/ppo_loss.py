@@ -35,10 +35,10 @@ from tolman.atomic import write_bytes_atomic
 from tolman.probes.defaults import TERMS
 from tolman.probes.loader import Agent, ProbeRun
 from tolman.probes.replay import obs_len, obs_slice, segment_layout
+from tolman.validation import positive_int
 
 __all__ = ["TERMS", "BatchLoss", "BatchSettings", "ProbeBatch", "collect_batch", "compute_gae", "frozen_batch",
            "sharpness"]
-
 
 
 @dataclass
@@ -117,17 +117,27 @@ def _coefficients(model: Any) -> dict[str, Any]:
 def collect_batch(agent: Agent, run: ProbeRun, *, n_envs: int = 2, n_steps: int = 256, warmup: int = 16,
                   seed: int = 0, reward: str = "sparse") -> ProbeBatch:
     """Roll the collector ``agent`` out in ``n_envs`` copies of ``run``'s env (reward mode ``reward``, env ``e``
-    seeded ``seed + e``) and freeze the rollout; see the module docstring."""
-    if n_envs < 1 or n_steps < 2 or warmup < 0:
-        raise ValueError(f"batch needs n_envs >= 1, n_steps >= 2, warmup >= 0; got {n_envs}, {n_steps}, {warmup}")
+    seeded ``seed + e``) and freeze the rollout; see the module docstring.
+
+    This is not :func:`tolman.probes.trajectory.play_episodes`, the probes' other rollout loop, on purpose: a
+    frozen batch is what sb3-contrib's ``collect_rollouts`` would gather, so each step runs the whole policy
+    (``policy(...)``: actions *and* values, log-probs and the critic's LSTM state, which GAE and the time-out
+    bootstrap need), samples through torch's global RNG as SB3 does (under ``fork_rng``; ``play_episodes`` samples
+    the actor's distribution with a generator of its own, so sharing its loop would change every action and so
+    every landscape and sharpness number), and steps fixed-length sequences across episode ends with the env
+    reset as a VecEnv does, where ``play_episodes`` plays whole episodes. What the two loops do alike is shared:
+    an observation becomes the policy's input by :meth:`Agent.obs_tensor`, a rollout starts from
+    :meth:`Agent.zero_state`.
+    """
+    positive_int("--batch-envs", n_envs)
+    if positive_int("--batch-steps", n_steps) < 2:
+        raise ValueError(f"--batch-steps must be >= 2, got {n_steps!r}")
+    positive_int("--warmup", warmup, allow_zero=True)
     model, policy = agent.model, agent.model.policy
     policy.set_training_mode(False)
     coef = _coefficients(model)
-    shape = policy.lstm_hidden_state_shape  # (layers, 1, hidden)
     seqs: list[dict[str, Any]] = []
-
-    def tensor(obs: Any) -> Any:
-        return policy.obs_to_tensor(agent.prepare_obs(obs))[0]
+    tensor = agent.obs_tensor
 
     with torch.random.fork_rng(devices=[]):  # policy(...) samples with torch's global RNG: seed it, restore it after
         torch.manual_seed(seed)
@@ -135,8 +145,7 @@ def collect_batch(agent: Agent, run: ProbeRun, *, n_envs: int = 2, n_steps: int 
             env = run.make_env(reward=reward)
             try:
                 obs, _ = env.reset(seed=seed + e)
-                zeros = torch.zeros(shape)
-                states = RNNStates((zeros, zeros.clone()), (zeros.clone(), zeros.clone()))
+                states = RNNStates(agent.zero_state(), agent.zero_state())
                 start = True
                 rec: dict[str, list[Any]] = {k: [] for k in ("obs", "actions", "rewards", "starts", "values",
                                                               "log_probs")}
@@ -211,7 +220,6 @@ class BatchLoss:
     def __init__(self, batch: ProbeBatch, agent: Agent) -> None:
         self.batch = batch
         self.meta = batch.meta
-        policy = agent.model.policy
         n_envs, n_steps = batch.actions.shape
         self.layout = segment_layout(batch.episode_starts)
         slots = np.where(self.layout.valid, self.layout.padded, 0)  # padding repeats a real step; it is masked
@@ -219,7 +227,7 @@ class BatchLoss:
             {k: v.reshape(n_envs * n_steps, *v.shape[2:]) for k, v in batch.obs.items()} if isinstance(batch.obs, dict)
             else batch.obs.reshape(n_envs * n_steps, *batch.obs.shape[2:]))
         padded = obs_slice(flat_obs, slots)
-        self.obs = policy.obs_to_tensor(agent.prepare_obs(padded))[0]
+        self.obs = agent.obs_tensor(padded)
         assert obs_len(padded) == len(slots)
         self.actions = torch.as_tensor(batch.actions.reshape(-1)[slots], dtype=torch.long)
         self.index = torch.as_tensor(self.layout.flat_to_padded)

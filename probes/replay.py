@@ -43,8 +43,7 @@ def obs_len(obs: np.ndarray | dict[str, np.ndarray]) -> int:
 def obs_tensor(agent: Agent, obs: np.ndarray | dict[str, np.ndarray]) -> Any:
     """A batch of raw observations as the policy's preprocessed input tensor (channel-first, scaled, one-hot)."""
     policy = agent.model.policy
-    tensor, _ = policy.obs_to_tensor(agent.prepare_obs(obs))
-    return preprocess_obs(tensor, policy.observation_space, normalize_images=policy.normalize_images)
+    return preprocess_obs(agent.obs_tensor(obs), policy.observation_space, normalize_images=policy.normalize_images)
 
 
 def extract_features(agent: Agent, obs: np.ndarray | dict[str, np.ndarray], *, critic: bool = False) -> torch.Tensor:

@@ -20,15 +20,33 @@ import numpy as np
 
 from tolman.agents.rundir.files import atomic_write_csv, atomic_write_json
 from tolman.atomic import write_bytes_atomic
-from tolman.probes.loader import ProbeRun
+from tolman.probes.defaults import RNN_DISTANCE_CSV
+from tolman.probes.loader import ProbeRun, as_run
 from tolman.probes.metrics import mean_pairwise_distance
 from tolman.probes.plots import Series, curve_figure
+from tolman.probes.record import trajectory_for
 from tolman.probes.replay import actor_states
 from tolman.probes.trajectory import Trajectory
 
-__all__ = ["COLUMNS", "rnn_distance", "rnn_distance_rows"]
+__all__ = ["COLUMNS", "CSV", "probe", "rnn_distance", "rnn_distance_rows"]
 
 COLUMNS = ("step", "mean_distance", "n_steps")
+#: The table this probe writes into ``RUN_DIR/probes/``.
+CSV = RNN_DISTANCE_CSV
+
+
+def probe(run: ProbeRun | str | Path, checkpoints: str = "all", *, trajectory: Trajectory | Path | None = None,
+          seed: int = 0, keep_states: bool = True, progress: bool = True) -> list[dict[str, Any]]:
+    """``tolman probe rnn-distance RUN_DIR --checkpoints CHECKPOINTS`` on one run (a :class:`ProbeRun` or a
+    RUN_DIR), the other options at their defaults unless given: the rows, written with the other files.
+
+    :param trajectory: the trajectory to replay (as is: the caller has checked it fits), a ``trajectory.npz``, or
+        None: ``RUN_DIR/probes/trajectory.npz``, recorded with ``seed`` when absent.
+    """
+    run = as_run(run)
+    if not isinstance(trajectory, Trajectory):
+        trajectory = trajectory_for(run, trajectory, seed=seed, progress=progress)
+    return rnn_distance(run, trajectory, run.select(checkpoints), progress=progress, keep_states=keep_states)
 
 
 def rnn_distance_rows(run: ProbeRun, trajectory: Trajectory, steps: Sequence[int], *, progress: bool = True,
@@ -52,7 +70,7 @@ def rnn_distance(run: ProbeRun, trajectory: Trajectory, steps: Sequence[int], *,
     """Run the probe on ``run`` and write its files (see the module docstring)."""
     rows, states = rnn_distance_rows(run, trajectory, steps, progress=progress, keep_states=keep_states)
     out = run.probe_dir
-    atomic_write_csv(out / "rnn_distance.csv", rows, COLUMNS)
+    atomic_write_csv(out / CSV, rows, COLUMNS)
     atomic_write_json(out / "rnn_distance.meta.json", {"trajectory": trajectory.meta,
                                                        "trajectory_steps": trajectory.n_steps,
                                                        "trajectory_success": trajectory.success.tolist()})

@@ -13,14 +13,24 @@ from pathlib import Path
 from typing import Any
 
 from tolman.agents.rundir.files import atomic_write_csv
-from tolman.probes.defaults import RHO
-from tolman.probes.loader import ProbeRun
+from tolman.probes.defaults import RHO, SHARPNESS_CSV
+from tolman.probes.loader import ProbeRun, as_run
 from tolman.probes.plots import colours, mark_transitions, plt, save_figure
 from tolman.probes.ppo_loss import DEFAULT_BATCH, TERMS, BatchLoss, BatchSettings, frozen_batch, sharpness
 
-__all__ = ["COLUMNS", "RHO", "sharpness_rows"]
+__all__ = ["COLUMNS", "CSV", "RHO", "probe", "sharpness_rows"]
 
 COLUMNS = ("step", "sharpness", "loss", "loss_perturbed", "grad_norm", "rho", "term")
+#: The table this probe writes into ``RUN_DIR/probes/``.
+CSV = SHARPNESS_CSV
+
+
+def probe(run: ProbeRun | str | Path, checkpoints: str = "all", *, rho: float = RHO,
+          batch: BatchSettings = DEFAULT_BATCH, term: str = "loss", progress: bool = True) -> list[dict[str, Any]]:
+    """``tolman probe sharpness RUN_DIR --checkpoints CHECKPOINTS`` on one run (a :class:`ProbeRun` or a RUN_DIR),
+    the other options at their defaults unless given: the rows, written with the plot into ``RUN_DIR/probes``."""
+    run = as_run(run)
+    return sharpness_rows(run, run.select(checkpoints), rho=rho, batch=batch, term=term, progress=progress)
 
 
 def sharpness_rows(run: ProbeRun, steps: Sequence[int], *, rho: float = RHO, batch: BatchSettings = DEFAULT_BATCH,
@@ -36,7 +46,7 @@ def sharpness_rows(run: ProbeRun, steps: Sequence[int], *, rho: float = RHO, bat
     for agent in run.iter_load(steps, "sharpness", progress):
         s = sharpness(agent.model.policy, loss_fn, rho, term)
         rows.append({"step": agent.step, **{k: round(v, 8) for k, v in s.items()}, "rho": rho, "term": term})
-    atomic_write_csv(run.probe_dir / "sharpness.csv", rows, COLUMNS)
+    atomic_write_csv(run.probe_dir / CSV, rows, COLUMNS)
     plot(run.probe_dir / "sharpness.png", [(run, rows)])
     return rows
 

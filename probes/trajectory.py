@@ -25,8 +25,10 @@ from gymnasium import spaces
 from stable_baselines3.common.preprocessing import maybe_transpose
 from tqdm import tqdm
 
+from tolman.agents.rundir.files import json_default
 from tolman.atomic import write_bytes_atomic
 from tolman.probes.loader import Agent, ProbeRun, warn
+from tolman.validation import positive_int
 
 __all__ = ["Episode", "PolicyStepper", "Trajectory", "check_compatible", "parse_steps_range", "play_episodes",
            "record_trajectory"]
@@ -51,6 +53,17 @@ class Episode:
     @property
     def length(self) -> int:
         return len(self.actions)
+
+    def add_step(self, obs: Any, action: int, info: dict[str, Any], *, keep_obs: bool = True) -> None:
+        """Record one step: the observation acted on (a copy, if ``keep_obs``), the action, and the ground truth of
+        the ``info`` that came with the observation."""
+        if keep_obs:
+            self.obs.append({k: np.array(v) for k, v in obs.items()} if isinstance(obs, dict) else np.array(obs))
+        self.actions.append(action)
+        self.positions.append(np.asarray(info["agent_pos"], dtype=np.float64))
+        self.yaws.append(float(info.get("agent_yaw", np.nan)))
+        self.goal_index.append(int(info.get("goal_index", -1)))
+        self.goal_pos.append(np.asarray(info.get("goal_pos", (np.nan, np.nan)), dtype=np.float64))
 
 
 def _stack_obs(items: Sequence[Any]) -> np.ndarray | dict[str, np.ndarray]:
@@ -134,7 +147,7 @@ class Trajectory:
         for name in ("actions", "episode_starts", "episode", "positions", "yaws", "goal_index", "goal_pos",
                      "end_positions", "success", "lengths"):
             arrays[name] = getattr(self, name)
-        arrays["meta"] = np.array(json.dumps(self.meta, default=_json_default))
+        arrays["meta"] = np.array(json.dumps(self.meta, default=json_default))
         buffer = io.BytesIO()
         np.savez_compressed(buffer, **arrays)
         return write_bytes_atomic(path, buffer.getvalue())
@@ -157,12 +170,6 @@ class Trajectory:
         return cls(obs=obs, meta=meta, **fields)
 
 
-def _json_default(value: Any) -> Any:
-    if hasattr(value, "tolist"):
-        return value.tolist()
-    return str(value)
-
-
 # ------------------------------------------------------------------------------------------------ playing
 class PolicyStepper:
     """Steps a checkpoint's policy one observation at a time, sampling actions with its own generator.
@@ -183,10 +190,9 @@ class PolicyStepper:
         self.policy.set_training_mode(False)
 
     def act(self, obs: Any, episode_start: bool) -> int:
-        obs_t, _ = self.policy.obs_to_tensor(self.agent.prepare_obs(obs))
+        obs_t = self.agent.obs_tensor(obs)
         if self.state is None:
-            zeros = torch.zeros(self.policy.lstm_hidden_state_shape, dtype=torch.float32)
-            self.state = (zeros, zeros.clone())
+            self.state = self.agent.zero_state()
         with torch.no_grad():
             dist, self.state = self.policy.get_distribution(
                 obs_t, self.state, torch.tensor([float(episode_start)], dtype=torch.float32))
@@ -207,13 +213,7 @@ def play_episodes(agent: Agent, env: gym.Env, n_episodes: int, seed: int, *, det
         ep = Episode([], [], [], [], [], [], np.zeros(2), False)
         for t in range(MAX_EPISODE_STEPS):
             action = stepper.act(obs, t == 0)
-            if keep_obs:
-                ep.obs.append({k: np.array(v) for k, v in obs.items()} if isinstance(obs, dict) else np.array(obs))
-            ep.actions.append(action)
-            ep.positions.append(np.asarray(info["agent_pos"], dtype=np.float64))
-            ep.yaws.append(float(info.get("agent_yaw", np.nan)))
-            ep.goal_index.append(int(info.get("goal_index", -1)))
-            ep.goal_pos.append(np.asarray(info.get("goal_pos", (np.nan, np.nan)), dtype=np.float64))
+            ep.add_step(obs, action, info, keep_obs=keep_obs)
             obs, _, terminated, truncated, info = env.step(action)
             if terminated or truncated:
                 break
@@ -243,8 +243,9 @@ def record_trajectory(run: ProbeRun, *, seed: int = 0, episodes: int = 1, steps_
     When fewer succeed within ``max_episodes``, it takes the first episodes instead (those in the length range if
     any) and says so, on stderr and in ``meta["fallback"]``.
     """
-    if episodes < 1 or max_episodes < episodes:
-        raise ValueError(f"--episodes must be >= 1 and <= --max-episodes, got {episodes} and {max_episodes}")
+    positive_int("--episodes", episodes)
+    if max_episodes < episodes:
+        raise ValueError(f"--episodes must be <= --max-episodes, got {episodes} and {max_episodes}")
     agent = run.load_newest()
     env = run.make_env(split)
 

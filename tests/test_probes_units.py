@@ -236,3 +236,102 @@ def test_panel_titles_break_run_names_at_their_parts() -> None:
     assert len(lines) > 1 and all(len(line) <= 34 for line in lines)
     assert " ".join(lines).replace(" · ", "__") == label  # nothing dropped, only re-broken
     assert panel_title("short") == "short"
+
+
+# ------------------------------------------------------------------------------------ shared run-file helpers
+def test_probes_and_resume_read_checkpoints_by_the_one_definition(tmp_path: Path,
+                                                                  cross: tuple[Agent, ProbeRun]) -> None:
+    """``agents/rundir/checkpoints.py`` validates for both: a probe needs the model's members, a resume also the
+    state (whose step must match the file name); a CRC failure or missing members fail either."""
+    import io
+    import zipfile
+
+    from tolman.agents.rundir.checkpoints import (
+        MODEL_MEMBERS,
+        REQUIRED_MEMBERS,
+        check_archive,
+        read_checkpoint,
+        save_checkpoint,
+    )
+    from tolman.probes.loader import CheckpointError
+
+    agent, _ = cross
+    assert set(MODEL_MEMBERS) < set(REQUIRED_MEMBERS) and "tolman_state.json" in REQUIRED_MEMBERS
+    bare = io.BytesIO()
+    agent.model.save(bare)  # a plain SB3 save: a model, not a checkpoint training resumes from
+    with zipfile.ZipFile(bare) as archive:
+        assert set(MODEL_MEMBERS) <= check_archive(archive, MODEL_MEMBERS)
+        with pytest.raises(zipfile.BadZipFile, match=r"^missing tolman_state\.json$"):
+            check_archive(archive)
+    empty = io.BytesIO()
+    with zipfile.ZipFile(empty, "w") as archive:
+        archive.writestr("other", b"x")
+    with zipfile.ZipFile(empty) as archive, pytest.raises(zipfile.BadZipFile, match=r"^missing data, policy\.pth$"):
+        check_archive(archive, MODEL_MEMBERS)
+
+    steps, agent.model.num_timesteps = agent.model.num_timesteps, 64
+    try:
+        path = save_checkpoint(agent.model, tmp_path, {"stage_switches": [], "steps": 64})
+    finally:
+        agent.model.num_timesteps = steps
+    assert path.name == "step_64.zip" and read_checkpoint(path).step == 64
+    renamed = path.rename(path.with_name("step_128.zip"))
+    with pytest.raises(ValueError, match="file name says step 128 but the state says 64"):
+        read_checkpoint(renamed)
+    run = ProbeRun(tmp_path, {"env": {"id": CROSS[0], "kwargs": CROSS[1]}}, [(128, renamed)])
+    assert run.load(128).step == 128  # a probe takes the step from the name and needs no state
+    renamed.write_bytes(renamed.read_bytes()[:3000])
+    with pytest.raises(CheckpointError, match=r"step_128\.zip is unreadable \("):
+        run.load(128)
+
+
+def test_json_default_converts_numpy_and_paths_and_refuses_the_rest() -> None:
+    import json
+
+    from tolman.agents.rundir.files import json_default
+
+    data = {"a": np.int64(3), "b": np.float32(0.5), "c": np.arange(3), "d": Path("x/y"), "e": np.bool_(True)}
+    assert json.dumps(data, default=json_default) == '{"a": 3, "b": 0.5, "c": [0, 1, 2], "d": "x/y", "e": true}'
+    with pytest.raises(TypeError, match="not JSON serialisable: object"):
+        json.dumps({"f": object()}, default=json_default)
+
+
+def test_save_figure_writes_what_savefig_writes_and_closes_the_figure(tmp_path: Path) -> None:
+    import io
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from tolman.agents.rundir.files import save_figure
+
+    fig, ax = plt.subplots(figsize=(2, 2))
+    ax.plot([0, 1], [1, 0])
+    expected = io.BytesIO()
+    fig.savefig(expected, format="png", dpi=50)
+    assert save_figure(fig, tmp_path / "sub" / "f.png", dpi=50) == tmp_path / "sub" / "f.png"
+    assert (tmp_path / "sub" / "f.png").read_bytes() == expected.getvalue()
+    assert not plt.fignum_exists(fig.number)
+    assert [p.name for p in (tmp_path / "sub").iterdir()] == ["f.png"]  # no temp file left behind
+
+
+def test_sweep_probes_are_the_probe_modules_functions_and_csvs(tmp_path: Path) -> None:
+    import importlib
+
+    from tolman.agents.sweep.probes import SWEEP_PROBES, run_probes
+
+    for name, csv in SWEEP_PROBES.items():
+        module = importlib.import_module(f"tolman.probes.{name.replace('-', '_')}")
+        assert module.CSV == csv and callable(module.probe)
+    with pytest.raises(RuntimeError, match=r"^probe actions failed on .*: ValueError: RUN_DIR .* has no manifest"):
+        run_probes(tmp_path, ["actions"])
+
+
+def test_batch_settings_are_checked_naming_their_flags(cross: tuple[Agent, ProbeRun]) -> None:
+    agent, run = cross
+    for kwargs, message in (({"n_envs": 0}, "--batch-envs must be a positive int, got 0"),
+                            ({"n_steps": 1}, "--batch-steps must be >= 2, got 1"),
+                            ({"warmup": -1}, "--warmup must be a non-negative int, got -1")):
+        with pytest.raises(ValueError, match=message):
+            collect_batch(agent, run, **kwargs)

@@ -185,7 +185,8 @@ def test_overrides_filter_envs_and_replace_axes() -> None:
     ("grid: [{envs: [Tolman/RoomSeen-v0], schedules: [sparse]}]", "missing 'seeds'"),
     ("grid: [{envs: [Tolman/RoomSeen-v0], schedules: [sparse], seeds: 0, steps: 10, train: {lr: 1}}]",
      "train.lr is not a sweep option"),
-    ("grid: [{envs: [Tolman/RoomSeen-v0], schedules: [sparse], seeds: 0, steps: -5}]", "steps must be > 0"),
+    ("grid: [{envs: [Tolman/RoomSeen-v0], schedules: [sparse], seeds: 0, steps: -5}]",
+     "steps must be a positive int, got -5"),
     ("grid: [{envs: [Tolman/RoomSeen-v0], schedules: [sparse], seeds: 0, steps: 10, probes: [heatmap]}]",
      "probes: 'heatmap' is not a probe a sweep can run"),
 ])
@@ -574,3 +575,38 @@ def test_eta_counts_time_from_the_first_training_trial_not_the_probing() -> None
     assert eta.seconds_left() == pytest.approx(22.0, rel=0.05)
     eta.finish(new.name)
     assert eta.seconds_left() == 0.0
+
+
+def test_validate_resolves_each_schedule_once_for_the_plan(tmp_path: Path) -> None:
+    from tolman.agents.train.transition_points import resolve_c_points
+    from tolman.schedules import Schedule
+
+    trials = expand([Group((("Tolman/RoomSeen-v0", {}),), ("sparse", "s2d-c1", "d2s@300"), (0, 1), 1000)])
+    resolved = validate(trials)
+    assert list(resolved) == [t.name for t in trials]
+    by_spec = {t.schedule: resolved[t.name] for t in trials if t.seed == 0}
+    assert by_spec["sparse"].stages == ("sparse",) and by_spec["sparse"].switch_steps == ()
+    assert by_spec["s2d-c1"].switch_steps == (resolve_c_points("Tolman/RoomSeen-v0", 1000)[0],)
+    assert by_spec["d2s@300"].stages == ("dense", "sparse") and by_spec["d2s@300"].switch_steps == (300,)
+    assert all(resolved[t.name] is by_spec[t.schedule] for t in trials)  # one parse per spec, env and budget
+    planned = plan(trials, tmp_path / "sweep", resolved)
+    assert [p.schedule for p in planned] == [resolved[t.name] for t in trials]
+    assert all(Schedule.from_dict(json.loads(json.dumps(p.schedule.to_dict()))) == p.schedule for p in planned)
+    assert all(p.schedule is None for p in plan(trials, tmp_path / "sweep"))
+
+
+def test_the_resolved_schedules_are_written_to_the_plan_file(tmp_path: Path, fake_dir: Path) -> None:
+    from tolman.schedules import Schedule
+
+    out = tmp_path / "sweep"
+    trials = fake_trials(fake_dir, "sparse,s2d@100", "0", 320)
+    resolved = validate(trials)
+    lines: list[str] = []
+    with run_dir_lock(out / trials[0].name), run_dir_lock(out / trials[1].name):  # nothing trains: both skipped
+        report = run_sweep(trials, out, LocalExecutor(out, 1, workers=1), busy="skip", progress=False,
+                           echo=lines.append, schedules=resolved)
+    assert report.skipped == [t.name for t in trials] and not report.outcomes, lines
+    written = json.loads((out / ".sweep" / "plan.json").read_text())["trials"]
+    assert [t["name"] for t in written] == [t.name for t in trials]
+    assert [Schedule.from_dict(t["resolved_schedule"]) for t in written] == [resolved[t.name] for t in trials]
+    assert written[1]["resolved_schedule"]["switch_steps"] == [100]

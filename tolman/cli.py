@@ -22,10 +22,6 @@ SUBCOMMANDS: tuple[tuple[str, str], ...] = (
 )
 
 
-class CLIError(Exception):
-    """A user-facing error: printed as one line, exit code 2."""
-
-
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="tolman", description="tolman: headless 3D Tolman mazes, reward schedules and recurrent-PPO training."
@@ -41,7 +37,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         return int(args.func(args) or 0)
-    except (CLIError, ValueError) as exc:
+    except ValueError as exc:  # every subcommand's bad input (RunDirLocked, a subclass, too)
         print(f"tolman: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

@@ -30,6 +30,7 @@ from typing import Any
 
 from tolman.agents.rundir.files import atomic_write_csv
 from tolman.schedules import parse_steps
+from tolman.validation import positive_int
 
 __all__ = ["add_bench_leaderboard_parser", "add_bench_sweep_parser", "add_bench_train_parser"]
 
@@ -46,23 +47,19 @@ def _run_train_bench(args: argparse.Namespace) -> int:
         raise ValueError("--recipes needs at least one recipe")
     for name in recipes:
         load_recipe(name, args.env)  # fail on a bad name before minutes of measuring
-    steps = parse_steps(args.steps)
-    if steps <= 0:
-        raise ValueError(f"--steps must be > 0, got {args.steps!r}")
-    if args.n_envs is not None and args.n_envs <= 0:
-        raise ValueError(f"--n-envs must be a positive int, got {args.n_envs}")
-    if args.rounds <= 0:
-        raise ValueError(f"--rounds must be a positive int, got {args.rounds}")
+    steps = positive_int("--steps", parse_steps(args.steps))
+    n_envs = None if args.n_envs is None else positive_int("--n-envs", args.n_envs)
+    rounds = positive_int("--rounds", args.rounds)
     variants = [v.strip() for v in args.variants.split(",") if v.strip()]
     for variant in variants:  # a bad variant, or a minibatch that does not fit the rollout, fails now too
         changed = apply_variant(load_recipe(recipes[0], args.env), variant)
-        changed.learner_kwargs(args.n_envs or changed.n_envs or cpu_count())
+        changed.learner_kwargs(n_envs or changed.n_envs or cpu_count())
     runs = [(recipes[0], ""), *[(recipes[0], v) for v in variants], *[(name, "") for name in recipes[1:]]]
     rows: list[TrainSpeed] = []
-    for round_index in range(args.rounds):
+    for round_index in range(rounds):
         for name, variant in runs:
             for zero_cost in (False, True):
-                row = measure_train_speed(args.env, name, steps, n_envs=args.n_envs, zero_cost=zero_cost,
+                row = measure_train_speed(args.env, name, steps, n_envs=n_envs, zero_cost=zero_cost,
                                           round_index=round_index, variant=variant)
                 print(f"  round {round_index} {row.label:>8} {row.kind:>10}: {row.steps_per_s:8.1f} steps/s, "
                       f"{row.update_s:.3f} s/update ({row.n_envs} envs, {row.obs}, threads {row.rollout_threads}/"
@@ -72,7 +69,7 @@ def _run_train_bench(args: argparse.Namespace) -> int:
     atomic_write_csv(args.csv, [asdict(r) for r in rows])
     summary = summarise(rows)
     ratio_key = next(k for k in summary[0] if k.startswith("vs_"))
-    print(f"\n{args.env}, {steps} timed steps per measurement, {args.rounds} round(s)")
+    print(f"\n{args.env}, {steps} timed steps per measurement, {rounds} round(s)")
     width = max(10, *(len(row["recipe"]) for row in summary))
     print(f"{'recipe':>{width}} {'end-to-end':>11} {'ceiling':>9} {'of ceiling':>11} {ratio_key:>10} "
           f"{'s/update':>9} {'threads':>10}  minibatch")
@@ -104,10 +101,8 @@ def add_bench_train_parser(bench_subparsers: Any) -> argparse.ArgumentParser:
 def _run_sweep_bench(args: argparse.Namespace) -> int:
     from tolman.agents.bench.sweep import SweepSpeed, measure_sweep
     from tolman.bench import _report, parse_size
-    from tolman.schedules import parse_steps
-    from tolman.validation import positive_int
 
-    steps = parse_steps(args.steps)
+    steps = positive_int("--steps", parse_steps(args.steps))
     trials = positive_int("--trials", args.trials)
     width, height = parse_size(args.obs)
     rows: list[SweepSpeed] = []
@@ -142,7 +137,6 @@ def add_bench_sweep_parser(subparsers: Any) -> None:
 def _run_leaderboard_bench(args: argparse.Namespace) -> int:
     from tolman.agents.bench.sweep import measure_leaderboard
     from tolman.bench import _report
-    from tolman.validation import positive_int
 
     rows = measure_leaderboard(positive_int("--runs", args.runs), plots=not args.no_plots)
     return _report(rows, args.csv)

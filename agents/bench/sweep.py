@@ -51,7 +51,7 @@ def measure_sweep(executor: str, workers: int, *, env_id: str, env_kwargs: dict[
     grid = [Group(((env_id, {}),), ("sparse",), tuple(range(trials)), steps, recipe, dict(env_kwargs),
                   {"eval_every": 0, "eval_episodes": 4})]
     todo = expand(grid)
-    validate(todo)
+    resolved = validate(todo)
     with tempfile.TemporaryDirectory(prefix="tolman-bench-sweep-") as folder:
         out = Path(folder)
         t0 = time.perf_counter()
@@ -59,7 +59,7 @@ def measure_sweep(executor: str, workers: int, *, env_id: str, env_kwargs: dict[
         startup = time.perf_counter() - t0
         try:
             t1 = time.perf_counter()
-            report = run_sweep(todo, out, runner, progress=False, echo=lambda line: None)
+            report = run_sweep(todo, out, runner, progress=False, echo=lambda line: None, schedules=resolved)
             wall = time.perf_counter() - t1
         finally:
             runner.close()
@@ -81,6 +81,7 @@ def measure_sweep(executor: str, workers: int, *, env_id: str, env_kwargs: dict[
 def synthetic_runs(root: Path, n_runs: int, *, evals: int = 11, seed: int = 0) -> list[Path]:
     """``n_runs`` complete RUN_DIRs: cross-maze variants x the built-in schedules x seeds, each with a manifest and
     an eval.csv of ``evals`` evaluations of 6 goal groups, as the trainer writes them."""
+    from tolman.agents.train.transition_points import schedule_for_env
     from tolman.schedules import BUILTIN_SCHEDULES
 
     rng = np.random.default_rng(seed)
@@ -100,7 +101,7 @@ def synthetic_runs(root: Path, n_runs: int, *, evals: int = 11, seed: int = 0) -
                                "recipe": "default"},
                     "env": {"id": "Tolman/CrossMaze-v0", "kwargs": {"variant": variant}, "max_episode_steps": 20000},
                     "recipe": {"env_kwargs": {}, "hyperparams": {"gamma": 0.99}},
-                    "schedule": {"switch_steps": [10_000] if "-c" in schedule else []},
+                    "schedule": schedule_for_env(schedule, "Tolman/CrossMaze-v0", steps).to_dict(),
                     "stage_switches": [], "git": {"sha": None, "dirty": False}, "versions": {"tolman": "bench"}}
         (run / "manifest.json").write_text(json.dumps(manifest))
         with (run / "eval.csv").open("w", newline="") as f:

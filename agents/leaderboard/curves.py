@@ -15,7 +15,6 @@ mean over runs with the per-run curves thin behind it, so a reader sees the spre
 from __future__ import annotations
 
 import argparse
-import io
 import json
 import math
 from collections.abc import Sequence
@@ -25,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from tolman.agents.rundir.files import atomic_write_bytes, atomic_write_csv, read_csv
+from tolman.agents.rundir.files import atomic_write_csv, read_csv, save_figure
 
 __all__ = ["GROUP_KEYS", "METRICS", "Metric", "RunCurves", "add_curves_parser", "load_run", "plot_curves",
            "summarise_curves", "write_summary_csv"]
@@ -230,10 +229,7 @@ def plot_curves(runs: Sequence[RunCurves], out: Path, title: str | None = None, 
     axes[len(panels) - 1].legend(loc="best", fontsize=8)
     fig.suptitle(title or ", ".join(sorted({r.env_id for r in runs})))
     fig.tight_layout()
-    buffer = io.BytesIO()
-    fig.savefig(buffer, format="png", dpi=110)
-    plt.close(fig)
-    atomic_write_bytes(Path(out), buffer.getvalue())
+    save_figure(fig, out, dpi=110)
 
 
 def write_summary_csv(runs: Sequence[RunCurves], path: Path) -> list[dict[str, object]]:

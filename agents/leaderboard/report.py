@@ -3,7 +3,6 @@ curves (IQM and 95 % CI over runs of each schedule, transition points marked) an
 
 from __future__ import annotations
 
-import io
 import json
 import re
 from collections import defaultdict
@@ -17,7 +16,7 @@ from tolman.agents.leaderboard.axis_format import steps_label
 from tolman.agents.leaderboard.paper_table import PAPER_BUDGET, comparison
 from tolman.agents.leaderboard.stats import DEFAULT_REPS, iqm_estimates, performance_profiles
 from tolman.agents.leaderboard.tables import METRICS, schedule_order
-from tolman.agents.rundir.files import atomic_write_bytes
+from tolman.agents.rundir.files import save_figure
 from tolman.agents.rundir.results import to_float
 
 __all__ = ["markdown", "plot_curves", "plot_profiles", "section_title", "slug"]
@@ -161,12 +160,7 @@ def _layout(fig: Any) -> None:
 
 
 def _save(fig: Any, path: Path) -> None:
-    import matplotlib.pyplot as plt
-
-    buffer = io.BytesIO()
-    fig.savefig(buffer, format="png", dpi=100)
-    plt.close(fig)
-    atomic_write_bytes(path, buffer.getvalue())
+    save_figure(fig, path, dpi=100)
 
 
 def _grid(curves: Sequence[tuple[np.ndarray, np.ndarray]]) -> tuple[np.ndarray, np.ndarray]:

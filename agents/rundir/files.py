@@ -2,12 +2,13 @@
 file, then ``os.replace``-d, so a run killed at any instant leaves the old or the new file, never a torn one.
 
 What this adds: column inference for tables whose keys grow (SB3 log keys appear after the first update),
-numpy-aware JSON, and reading a table back on resume.
+numpy-aware JSON, atomic figure PNGs, and reading a table back on resume.
 """
 
 from __future__ import annotations
 
 import csv
+import io
 import json
 from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
@@ -15,14 +16,19 @@ from typing import Any
 
 from tolman.atomic import write_bytes_atomic, write_csv_atomic, write_text_atomic
 
-__all__ = ["atomic_write_bytes", "atomic_write_csv", "atomic_write_json", "canonical_json", "read_csv"]
+__all__ = ["atomic_write_bytes", "atomic_write_csv", "atomic_write_json", "canonical_json", "json_default", "read_csv",
+           "save_figure"]
 
 
 def atomic_write_bytes(path: Path, data: bytes) -> None:
     write_bytes_atomic(path, data)
 
 
-def _json_default(value: Any) -> Any:
+def json_default(value: Any) -> Any:
+    """``json.dumps``'s ``default=`` for run files: numpy scalars and arrays as Python values, Paths as strings.
+
+    :raises TypeError: anything else (a value that would silently become its ``str()`` is a bug to see).
+    """
     if hasattr(value, "tolist"):  # numpy scalars and arrays
         return value.tolist()
     if isinstance(value, Path):
@@ -33,12 +39,24 @@ def _json_default(value: Any) -> Any:
 def canonical_json(data: Any) -> str:
     """``data`` as the manifest stores it (same conversions as :func:`atomic_write_json`), keys sorted: two values
     that would be written alike compare equal (a tuple and a list, a numpy float and a float)."""
-    return json.dumps(data, sort_keys=True, default=_json_default)
+    return json.dumps(data, sort_keys=True, default=json_default)
 
 
 def atomic_write_json(path: Path, data: Any) -> None:
     """Pretty JSON, atomically (numpy values and Paths converted; anything else is an error, not ``str()``)."""
-    write_text_atomic(path, json.dumps(data, indent=2, default=_json_default) + "\n")
+    write_text_atomic(path, json.dumps(data, indent=2, default=json_default) + "\n")
+
+
+def save_figure(fig: Any, path: Path, *, dpi: float) -> Path:
+    """Write a matplotlib figure as PNG atomically (rendered into memory first, so a kill leaves the old file or
+    the new one) and close it; returns ``path``. Only ``fig.savefig`` is used: matplotlib is imported here just to
+    close the figure, which the caller has already imported it for."""
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format="png", dpi=dpi)
+    import matplotlib.pyplot as plt
+
+    plt.close(fig)
+    return write_bytes_atomic(Path(path), buffer.getvalue())
 
 
 def atomic_write_csv(path: Path, rows: Iterable[Mapping[str, Any]], columns: Sequence[str] | None = None) -> None:

@@ -24,7 +24,8 @@ from tolman.agents.sweep.grid import (
 )
 from tolman.agents.sweep.probes import SWEEP_PROBES, parse_probes
 from tolman.agents.sweep.runner import BUSY_POLICIES, format_duration, plan, run_sweep
-from tolman.schedules import parse_steps
+from tolman.schedules import Schedule, parse_steps
+from tolman.validation import positive_int
 
 __all__ = ["add_sweep_parser", "build_trials", "run_sweep_command"]
 
@@ -43,13 +44,10 @@ def _env_kwargs(text: str | None) -> dict[str, Any] | None:
     return value
 
 
-def build_trials(args: argparse.Namespace) -> tuple[list[Trial], Preset | None]:
-    """The validated trials the arguments describe (a preset with overrides, or the flags alone)."""
-    steps = None
-    if args.steps is not None:
-        steps = parse_steps(args.steps)
-        if steps <= 0:
-            raise ValueError(f"--steps must be > 0, got {args.steps!r}")
+def build_trials(args: argparse.Namespace) -> tuple[list[Trial], Preset | None, dict[str, Schedule]]:
+    """The validated trials the arguments describe (a preset with overrides, or the flags alone), the preset, and
+    each trial's resolved schedule by name (:func:`~tolman.agents.sweep.grid.validate`)."""
+    steps = None if args.steps is None else positive_int("--steps", parse_steps(args.steps))
     envs = parse_env_list(args.envs) if args.envs else None
     schedules = parse_schedules(args.schedules) if args.schedules else None
     seeds = parse_seeds(args.seeds) if args.seeds else None
@@ -64,8 +62,7 @@ def build_trials(args: argparse.Namespace) -> tuple[list[Trial], Preset | None]:
         groups = (Group(tuple(envs), schedules or parse_schedules("all"), seeds or (0,), steps,
                         args.recipe or "default", _env_kwargs(args.env_kwargs) or {}, probes=probes or ()),)
     trials = expand(groups)
-    validate(trials)
-    return trials, preset
+    return trials, preset, validate(trials)
 
 
 def _print_plan(trials: list[Trial], out: Path, preset: Preset | None, dry_run: bool) -> None:
@@ -87,7 +84,7 @@ def _print_plan(trials: list[Trial], out: Path, preset: Preset | None, dry_run: 
 
 def run_sweep_command(args: argparse.Namespace) -> int:
     """``tolman sweep``; bad input raises ``ValueError`` (exit 2); failed trials exit 1, a stop 130/143."""
-    trials, preset = build_trials(args)
+    trials, preset, resolved = build_trials(args)
     out = Path(args.out)
     if args.dry_run:
         _print_plan(trials, out, preset, dry_run=True)
@@ -100,7 +97,7 @@ def run_sweep_command(args: argparse.Namespace) -> int:
         _print_plan(trials, out, preset, dry_run=False)
         print(f"executor {executor.name}: {executor.slots} trial(s) at once, {executor.cpus_per_trial} CPU(s) each")
         report = run_sweep(trials, out, executor, busy=args.busy, progress=False if args.no_progress else None,
-                           export=args.export)
+                           export=args.export, schedules=resolved)
     finally:
         executor.close()
     new = report.complete - report.already_complete

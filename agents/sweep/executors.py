@@ -22,6 +22,7 @@ from typing import Any
 from tolman.agents.sweep.claims import affinity, sweep_dir
 from tolman.agents.sweep.grid import Trial
 from tolman.agents.sweep.worker import EXIT_BUSY, PARENT_ENV, result_path
+from tolman.validation import positive_int
 
 __all__ = ["EXECUTORS", "LocalExecutor", "Outcome", "RayExecutor", "log_path", "make_executor", "run_trial_process"]
 
@@ -112,12 +113,6 @@ def run_trial_process(trial_dict: dict[str, Any], out: str, cpus: int) -> dict[s
     return {"rc": rc, "wall_s": wall, "record": _read_record(result_path(root, trial.name))}
 
 
-def _check_cpus(cpus_per_trial: int) -> int:
-    if isinstance(cpus_per_trial, bool) or not isinstance(cpus_per_trial, int) or cpus_per_trial < 1:
-        raise ValueError(f"--cpus-per-trial must be a positive int, got {cpus_per_trial!r}")
-    return cpus_per_trial
-
-
 class LocalExecutor:
     """Trials as processes on this machine, at most ``workers`` at once, each on ``cpus_per_trial`` cores.
 
@@ -129,13 +124,12 @@ class LocalExecutor:
 
     def __init__(self, out: Path, cpus_per_trial: int = 1, workers: int | None = None) -> None:
         self.out = Path(out)
-        self.cpus_per_trial = _check_cpus(cpus_per_trial)
+        self.cpus_per_trial = positive_int("--cpus-per-trial", cpus_per_trial)
         cores = len(affinity())
         if self.cpus_per_trial > cores:
             raise ValueError(f"--cpus-per-trial {cpus_per_trial} is more than this machine's {cores} cores")
         most = cores // self.cpus_per_trial
-        if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
-            raise ValueError(f"--workers must be a positive int, got {workers!r}")
+        workers = None if workers is None else positive_int("--workers", workers)
         if workers is not None and workers > most:
             raise ValueError(f"--workers {workers} x --cpus-per-trial {cpus_per_trial} needs "
                              f"{workers * cpus_per_trial} cores; this machine has {cores} (at most {most} workers)")
@@ -202,9 +196,8 @@ class RayExecutor:
             raise ValueError("--executor ray needs Ray: pip install 'tolman[ray]'") from None
         self._ray = ray
         self.out = Path(out).resolve()  # Ray workers may start in another directory
-        self.cpus_per_trial = _check_cpus(cpus_per_trial)
-        if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
-            raise ValueError(f"--workers must be a positive int, got {workers!r}")
+        self.cpus_per_trial = positive_int("--cpus-per-trial", cpus_per_trial)
+        workers = None if workers is None else positive_int("--workers", workers)
         self._started = not ray.is_initialized()
         if self._started:
             options: dict[str, Any] = {"include_dashboard": False, "log_to_driver": False,

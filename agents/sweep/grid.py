@@ -35,7 +35,8 @@ from typing import Any
 import yaml
 
 from tolman.agents.sweep.probes import parse_probes
-from tolman.schedules import BUILTIN_SCHEDULES, parse_steps
+from tolman.schedules import BUILTIN_SCHEDULES, Schedule, parse_steps
+from tolman.validation import positive_int
 
 __all__ = ["PRESETS", "TRAIN_OPTIONS", "Group", "Preset", "Trial", "env_label", "expand", "load_preset", "override",
            "parse_env_list", "parse_schedules", "parse_seeds", "preset_path", "trial_name", "validate"]
@@ -156,8 +157,8 @@ def parse_seeds(value: Any, name: str = "--seeds") -> tuple[int, ...]:
         raise ValueError(f"{name}: expected seeds like 0,1,2 or 0-9, got {value!r}")
     seeds: list[int] = []
     for part in parts:
-        if isinstance(part, int) and not isinstance(part, bool) and part >= 0:
-            seeds.append(part)
+        if isinstance(part, int) and not isinstance(part, bool):
+            seeds.append(positive_int(name, part, allow_zero=True))
             continue
         match = re.fullmatch(r"(\d+)(?:-(\d+))?", str(part).strip())
         if match is None or (match.group(2) is not None and int(match.group(2)) < int(match.group(1))):
@@ -223,14 +224,8 @@ def parse_env_list(text: str, name: str = "--envs") -> list[tuple[str, dict[str,
 
 
 def _steps(value: Any, name: str) -> int:
-    steps = value if isinstance(value, int) and not isinstance(value, bool) else None
-    if steps is None:
-        if not isinstance(value, str):
-            raise ValueError(f"{name} must be a number of env steps such as 150000 or 150k, got {value!r}")
-        steps = parse_steps(value)
-    if steps <= 0:
-        raise ValueError(f"{name} must be > 0 env steps, got {value!r}")
-    return steps
+    """A budget: an int or a step count such as ``150k`` (:func:`~tolman.schedules.parse_steps`), > 0."""
+    return positive_int(name, parse_steps(value) if isinstance(value, str) else value)
 
 
 def _train_options(options: Any, where: str) -> dict[str, Any]:
@@ -368,9 +363,7 @@ def load_preset(name_or_path: str) -> Preset:
             train={**top_train, **_train_options(raw.get("train"), gwhere)},
             probes=parse_probes(raw["probes"], f"{gwhere}: probes") if "probes" in raw else top_probes,
         ))
-    cpus = data.get("cpus_per_trial", 1)
-    if isinstance(cpus, bool) or not isinstance(cpus, int) or cpus < 1:
-        raise ValueError(f"{where}: cpus_per_trial must be a positive int, got {cpus!r}")
+    cpus = positive_int(f"{where}: cpus_per_trial", data.get("cpus_per_trial", 1))
     name = next((k for k, v in PRESETS.items() if name_or_path in (k, v)), path.stem)
     return Preset(name, path, tuple(groups), str(data.get("description", "")), str(data.get("wall_time", "")), cpus)
 
@@ -447,8 +440,14 @@ def expand(groups: Iterable[Group]) -> list[Trial]:
     return list(trials.values())
 
 
-def validate(trials: Sequence[Trial]) -> None:
-    """Check every env id, schedule and recipe of ``trials`` before anything runs (each distinct value once).
+def validate(trials: Sequence[Trial]) -> dict[str, Schedule]:
+    """Check every env id, schedule and recipe of ``trials`` before anything runs (each distinct value once), and
+    return each trial's resolved schedule by trial name: the spec parsed for the trial's env and budget, C points
+    scaled (:func:`~tolman.agents.train.transition_points.schedule_for_env`).
+
+    This is the one place a sweep resolves its specs; :func:`~tolman.agents.sweep.runner.run_sweep` records the
+    result in ``.sweep/plan.json``. (Each trial's ``train()`` still resolves its own from the spec string, since
+    :class:`~tolman.agents.train.config.TrainConfig` takes one; the manifest records what it trained.)
 
     :raises ValueError: the first bad one, named.
     """
@@ -457,19 +456,21 @@ def validate(trials: Sequence[Trial]) -> None:
     from tolman.agents.train.transition_points import schedule_for_env
 
     bare: dict[str, str] = {}
-    checked: set[tuple[Any, ...]] = set()
+    parsed: dict[tuple[str, str, int], Schedule] = {}
+    recipes: set[tuple[str, str]] = set()
+    resolved: dict[str, Schedule] = {}
     for trial in trials:
         if trial.env_id not in bare:
             bare[trial.env_id] = check_env_id(trial.env_id)
         env = bare[trial.env_id]
-        for key in ((env, "schedule", trial.schedule, trial.steps), (env, "recipe", trial.recipe)):
-            if key in checked:
-                continue
-            checked.add(key)
-            try:
-                if key[1] == "schedule":
-                    schedule_for_env(trial.schedule, env, trial.steps)
-                else:
-                    load_recipe(trial.recipe, env)
-            except ValueError as exc:
-                raise ValueError(f"trial {trial.name}: {exc}") from None
+        try:
+            key = (env, trial.schedule, trial.steps)
+            if key not in parsed:
+                parsed[key] = schedule_for_env(trial.schedule, env, trial.steps)
+            if (env, trial.recipe) not in recipes:
+                load_recipe(trial.recipe, env)
+                recipes.add((env, trial.recipe))
+        except ValueError as exc:
+            raise ValueError(f"trial {trial.name}: {exc}") from None
+        resolved[trial.name] = parsed[key]
+    return resolved

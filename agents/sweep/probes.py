@@ -2,7 +2,8 @@
 
 The paper's headline table pairs each schedule's success with its end-of-training SAM sharpness, so a sweep can
 measure it as part of the trial: once training is complete, each listed probe runs with its defaults on the last
-checkpoint (``tolman probe NAME RUN_DIR --checkpoints last``), and its CSV lands in ``RUN_DIR/probes/``, where
+checkpoint (what ``tolman probe NAME RUN_DIR --checkpoints last`` does: the probe module's ``probe()``, called in
+the trial's process), and its CSV lands in ``RUN_DIR/probes/``, where
 ``tolman sweep --export`` and ``tolman leaderboard`` find it. A trial counts as complete only when its run is
 complete *and* every listed probe has a row at the final step, so a sweep killed during a probe, or a probe added
 to a preset after its trials finished, is made good by running the same sweep again (the training is not
@@ -13,22 +14,28 @@ Only probes whose result is one CSV with a ``step`` column can be checked that w
 
 from __future__ import annotations
 
+import importlib
 from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 from tolman.agents.rundir.files import read_csv
 from tolman.agents.rundir.results import to_float
+from tolman.probes.defaults import ACTIONS_CSV, MAP_DECODING_CSV, RNN_DISTANCE_CSV, SHARPNESS_CSV
 
 __all__ = ["SWEEP_PROBES", "missing_probes", "parse_probes", "run_probes"]
 
-#: ``tolman probe`` name -> the CSV it writes into ``RUN_DIR/probes/``.
-SWEEP_PROBES: dict[str, str] = {
-    "sharpness": "sharpness.csv",
-    "rnn-distance": "rnn_distance.csv",
-    "actions": "action_frequency.csv",
-    "map-decoding": "map_decoding.csv",
+#: ``tolman probe`` name -> the module whose ``probe(run_dir, checkpoints)`` runs it, and the CSV that writes into
+#: ``RUN_DIR/probes/`` (the module's ``CSV``; the names live in :mod:`tolman.probes.defaults`, so planning a sweep
+#: imports no torch).
+_PROBES: dict[str, tuple[str, str]] = {
+    "sharpness": ("tolman.probes.sharpness", SHARPNESS_CSV),
+    "rnn-distance": ("tolman.probes.rnn_distance", RNN_DISTANCE_CSV),
+    "actions": ("tolman.probes.actions", ACTIONS_CSV),
+    "map-decoding": ("tolman.probes.map_decoding", MAP_DECODING_CSV),
 }
+#: ``tolman probe`` name -> the CSV it writes into ``RUN_DIR/probes/``.
+SWEEP_PROBES: dict[str, str] = {name: csv for name, (_, csv) in _PROBES.items()}
 
 
 def parse_probes(value: Any, where: str = "--probes") -> tuple[str, ...]:
@@ -66,13 +73,21 @@ def missing_probes(run_dir: Path, probes: Sequence[str], manifest: Mapping[str, 
 
 
 def run_probes(run_dir: Path, probes: Sequence[str]) -> None:
-    """Run each of ``probes`` on ``run_dir``'s last checkpoint, in this process, with the probe's defaults.
+    """Run each of ``probes`` on ``run_dir``'s last checkpoint, in this process, with the probe's defaults: its
+    module's ``probe(run_dir, "last", progress=False)``, as ``tolman probe NAME RUN_DIR --checkpoints last
+    --no-progress`` runs it.
 
-    :raises RuntimeError: a probe exited non-zero (its one-line error went to stderr: the trial's log).
+    :raises RuntimeError: a probe failed; the message names the probe, the RUN_DIR and the probe's error.
     """
-    from tolman.cli import main as cli_main
+    import torch
 
+    torch.set_num_threads(1)  # what ``tolman probe`` sets by default (--torch-threads 1), as it always did here
     for name in probes:
-        rc = cli_main(["probe", name, str(run_dir), "--checkpoints", "last", "--no-progress"])
-        if rc != 0:
-            raise RuntimeError(f"probe {name} exited {rc} (its message is in the trial log)")
+        module, csv = _PROBES[name]
+        try:
+            rows = importlib.import_module(module).probe(run_dir, "last", progress=False)
+        except Exception as exc:  # any failure fails the trial, and the next sweep probes it again
+            reason = str(exc).strip().splitlines()
+            raise RuntimeError(f"probe {name} failed on {run_dir}: {type(exc).__name__}"
+                               f"{': ' + reason[0] if reason else ''}") from exc
+        print(f"probe {name}: wrote {Path(run_dir) / 'probes' / csv} ({len(rows)} row(s))", flush=True)

@@ -13,7 +13,7 @@ from __future__ import annotations
 import json
 import sys
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -28,8 +28,9 @@ from tolman.agents.sweep.export import export_run
 from tolman.agents.sweep.grid import Trial
 from tolman.agents.sweep.probes import missing_probes
 from tolman.agents.train.signals import stop_on_signals
+from tolman.schedules import Schedule
 
-__all__ = ["BUSY_POLICIES", "PlannedTrial", "SweepReport", "format_duration", "plan", "run_sweep"]
+__all__ = ["BUSY_POLICIES", "PlannedTrial", "SweepReport", "SweepRun", "format_duration", "plan", "run_sweep"]
 
 BUSY_POLICIES = ("wait", "skip")
 #: Seconds before a trial held by another process is looked at again.
@@ -54,11 +55,13 @@ def format_duration(seconds: float | None) -> str:
 class PlannedTrial:
     """A trial and what its RUN_DIR holds: ``state`` is ``new``, ``resume``, ``probe`` (trained, but a probe of
     :attr:`Trial.probes` has not run on its final checkpoint) or ``complete``; ``step`` the run's ``num_timesteps``
-    so far."""
+    so far; ``schedule`` the trial's schedule as :func:`~tolman.agents.sweep.grid.validate` resolved it (None when
+    the plan was made without it)."""
 
     trial: Trial
     state: str
     step: int
+    schedule: Schedule | None = None
 
 
 def _json_like(value: Any) -> Any:
@@ -83,24 +86,26 @@ def _state(trial: Trial, out: Path, manifest: dict[str, Any]) -> str:
     return "probe" if missing_probes(out / trial.name, trial.probes, manifest) else "complete"
 
 
-def plan(trials: Sequence[Trial], out: Path) -> list[PlannedTrial]:
-    """What each trial's RUN_DIR holds.
+def plan(trials: Sequence[Trial], out: Path,
+         schedules: Mapping[str, Schedule] | None = None) -> list[PlannedTrial]:
+    """What each trial's RUN_DIR holds, with its resolved schedule from ``schedules`` (by trial name) if given.
 
     :raises ValueError: a RUN_DIR holds a different run (another budget, recipe, kwarg ...) or an unreadable
         manifest; nothing runs then, since resuming would splice two runs together.
     """
     planned, conflicts = [], []
     for trial in trials:
+        schedule = None if schedules is None else schedules.get(trial.name)
         manifest = read_manifest(Path(out) / trial.name / "manifest.json")
         if manifest is None:
-            planned.append(PlannedTrial(trial, "new", 0))
+            planned.append(PlannedTrial(trial, "new", 0, schedule))
             continue
         problem = _conflict(trial, manifest)
         if problem:
             conflicts.append(f"{Path(out) / trial.name} holds a run with {problem}")
             continue
         state = _state(trial, Path(out), manifest)
-        planned.append(PlannedTrial(trial, state, int(manifest.get("num_timesteps") or 0)))
+        planned.append(PlannedTrial(trial, state, int(manifest.get("num_timesteps") or 0), schedule))
     if conflicts:
         more = f" (and {len(conflicts) - 1} more)" if len(conflicts) > 1 else ""
         raise ValueError(f"{conflicts[0]}{more}; use another --out or the same budget, recipe and kwargs")
@@ -214,6 +219,179 @@ def _completed_elsewhere(trial: Trial, out: Path) -> bool:
     return manifest is not None and _state(trial, out, manifest) == "complete"
 
 
+def _print_line(line: str) -> None:
+    """The default ``echo``: a line above the progress bar, flushed at once (a sweep's stdout is usually a log
+    file, e.g. under nohup: a line per trial as it finishes)."""
+    tqdm.write(line, file=sys.stdout)
+    sys.stdout.flush()
+
+
+class SweepRun:
+    """One :func:`run_sweep` call: the planned trials, the executor, the queue of trials still to start, the stop
+    request, the ETA, the progress bar and the report; :meth:`run` is the outline, one named step per part.
+
+    A trial moves from the queue to the executor (:meth:`_start_what_fits`, unless another process holds it) and
+    comes back as an :class:`Outcome` (:meth:`_handle`): complete, failed, stopped, or busy (queued again after
+    :data:`_BUSY_BACKOFF_S`).
+    """
+
+    def __init__(self, planned: Sequence[PlannedTrial], out: Path, executor: LocalExecutor | RayExecutor, *,
+                 busy: str, progress: bool | None, echo: Callable[[str], None] | None,
+                 export: Path | None) -> None:
+        self.planned, self.out, self.executor = list(planned), Path(out), executor
+        self.busy = busy
+        self.progress = progress
+        self.say = echo or _print_line
+        self.export = None if export is None else Path(export)
+        self.report = SweepReport(total=len(self.planned))
+        self.report.already_complete = self.report.complete = sum(p.state == "complete" for p in self.planned)
+        self.queue = [p.trial for p in self.planned if p.state != "complete"]
+        self.to_probe = {p.trial.name for p in self.planned if p.state == "probe"}
+        self.not_before: dict[str, float] = {}  # trial name -> when to look at a busy trial again
+        self.announced: set[str] = set()  # trials whose "waiting" line is printed
+        self.eta = _Eta(self.planned)
+        self.stop: dict[str, str | None] = {"signal": None}  # stop_on_signals' flag while run() runs
+        self.bar: tqdm | None = None
+
+    def run(self) -> SweepReport:
+        self._write_plan()
+        self._export_already_complete()
+        t0 = time.monotonic()
+        self.bar = self._open_bar()
+        try:
+            with stop_on_signals("stopping the running trials (each checkpoints)") as stop:
+                self.stop = stop
+                while (self.queue or self.executor.running()) and not self.stopping:
+                    self._start_what_fits()
+                    self._collect()
+                    self._idle_until_a_trial_is_due()
+                    self._show_progress()
+                if self.stopping:
+                    self._stop_running()
+        finally:
+            self.bar.close()
+        self.report.wall_s = time.monotonic() - t0
+        return self.report
+
+    @property
+    def stopping(self) -> bool:
+        """A SIGTERM/SIGINT has asked the sweep to stop."""
+        return self.stop["signal"] is not None
+
+    # ------------------------------------------------------------------------------------------- the steps
+
+    def _write_plan(self) -> None:
+        atomic_write_json(sweep_dir(self.out) / "plan.json", {
+            "trials": [{**p.trial.to_dict(), "state": p.state, "step": p.step,
+                        "resolved_schedule": None if p.schedule is None else p.schedule.to_dict()}
+                       for p in self.planned],
+            "executor": self.executor.name, "slots": self.executor.slots,
+            "cpus_per_trial": self.executor.cpus_per_trial, "written_at": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+        })
+
+    def _open_bar(self) -> tqdm:
+        return tqdm(total=self.report.total, initial=self.report.complete, desc="sweep", unit="trial",
+                    dynamic_ncols=True, disable={True: False, False: True, None: None}[self.progress],
+                    file=sys.stderr)
+
+    def _export_already_complete(self) -> None:
+        if self.export is not None:
+            for p in self.planned:
+                if p.state == "complete":
+                    export_run(self.out / p.trial.name, self.export / p.trial.name)
+
+    def _start_what_fits(self) -> None:
+        """Submit the queued trials that are due, while the executor has free slots."""
+        now = time.monotonic()
+        for trial in [t for t in self.queue if self.not_before.get(t.name, 0) <= now]:
+            if len(self.executor.running()) >= self.executor.slots:
+                break
+            pid = _busy_holder(trial, self.out)
+            if pid is not None:
+                self._held_elsewhere(trial, pid, now)
+                continue
+            self.queue.remove(trial)
+            if trial.name in self.announced and _completed_elsewhere(trial, self.out):
+                # The process it waited for finished it: nothing to run (no second session, no "done").
+                self._completed(trial.name)
+                self.say(f"skipped {trial.name}: completed by the process it waited for")
+                continue
+            if trial.name not in self.to_probe:
+                self.eta.start_clock()
+            self.executor.submit(trial)
+
+    def _held_elsewhere(self, trial: Trial, pid: int, now: float) -> None:
+        """``trial`` is held by process ``pid``: skip it, or look again after the back-off (``--busy``)."""
+        if self.busy == "skip":
+            self.queue.remove(trial)
+            self.report.skipped.append(trial.name)
+            self.eta.drop(trial.name)
+            self.say(f"skipped {trial.name}: held by PID {pid or '?'}")
+            return
+        self.not_before[trial.name] = now + _BUSY_BACKOFF_S
+        if trial.name not in self.announced:
+            self.announced.add(trial.name)
+            self.say(f"waiting {trial.name}: held by PID {pid or '?'} (another sweep or tolman train)")
+
+    def _collect(self) -> None:
+        for outcome in self.executor.wait(timeout=1.0 if self.executor.running() else 0.0):
+            self._handle(outcome)
+
+    def _idle_until_a_trial_is_due(self) -> None:
+        """Nothing running and only backed-off trials queued: sleep until the first is due (at most 1 s)."""
+        if not self.executor.running() and self.queue:
+            due = min(self.not_before.get(t.name, 0) for t in self.queue)
+            time.sleep(min(1.0, max(0.0, due - time.monotonic())))
+
+    def _show_progress(self) -> None:
+        assert self.bar is not None
+        self.eta.refresh(self.executor.running(), self.out)
+        self.bar.set_postfix_str(self._status_text(), refresh=False)
+        self.bar.refresh()
+
+    def _stop_running(self) -> None:
+        """SIGTERM the running trials (each checkpoints); every trial not complete is reported as stopped."""
+        self.report.stopped_by = self.stop["signal"]
+        for outcome in self.executor.stop():
+            self._handle(outcome)
+        self.report.stopped.extend(t.name for t in self.queue)
+
+    # ------------------------------------------------------------------------------------------- outcomes
+
+    def _handle(self, outcome: Outcome) -> None:
+        name = outcome.trial.name
+        self.report.outcomes.append(outcome)
+        if outcome.status == "busy":
+            self.queue.append(outcome.trial)  # another process got there first: look again later
+            self.not_before[name] = time.monotonic() + _BUSY_BACKOFF_S
+            return
+        if outcome.status == "complete":
+            self._completed(name)
+        elif outcome.status == "interrupted" and self.stopping:
+            self.report.stopped.append(name)
+        else:
+            self.report.failed.append(name)
+            self.eta.drop(name)
+            self._bar_update()
+        self.say(f"{_summary(outcome, self.out)}  [{self._status_text()}]")
+
+    def _completed(self, name: str) -> None:
+        if self.export is not None:
+            export_run(self.out / name, self.export / name)
+        self.report.complete += 1
+        self.eta.finish(name)
+        self._bar_update()
+
+    def _bar_update(self) -> None:
+        assert self.bar is not None
+        self.bar.update(1)
+
+    def _status_text(self) -> str:
+        r = self.report
+        return (f"{r.complete}/{r.total} done, {len(self.executor.running())} running, {len(r.failed)} failed, "
+                f"eta {format_duration(self.eta.seconds_left())}")
+
+
 def run_sweep(
     trials: Sequence[Trial],
     out: Path,
@@ -223,8 +401,10 @@ def run_sweep(
     progress: bool | None = None,
     echo: Callable[[str], None] | None = None,
     export: Path | None = None,
+    schedules: Mapping[str, Schedule] | None = None,
 ) -> SweepReport:
-    """Run every trial of ``trials`` that is not complete yet on ``executor``; see the module docstring.
+    """Run every trial of ``trials`` that is not complete yet on ``executor``; see the module docstring and
+    :class:`SweepRun`.
 
     :param busy: a trial another process holds: ``wait`` for it (then skip it if complete, else run it) or
         ``skip`` it.
@@ -233,107 +413,11 @@ def run_sweep(
     :param export: copy each complete trial's result files into ``export/NAME/``
         (:func:`~tolman.agents.sweep.export.export_run`): those complete before this sweep at its start, the
         others as they complete.
+    :param schedules: each trial's resolved schedule by name, as :func:`~tolman.agents.sweep.grid.validate`
+        returns them; recorded in ``.sweep/plan.json`` (``null`` for a trial without one).
     :raises ValueError: see :func:`plan`, or an unknown ``busy``.
     """
     if busy not in BUSY_POLICIES:
         raise ValueError(f"--busy must be one of {', '.join(BUSY_POLICIES)}, got {busy!r}")
-    out = Path(out)
-    planned = plan(trials, out)
-    report = SweepReport(total=len(planned))
-    report.already_complete = report.complete = sum(p.state == "complete" for p in planned)
-    atomic_write_json(sweep_dir(out) / "plan.json", {
-        "trials": [{**p.trial.to_dict(), "state": p.state, "step": p.step} for p in planned],
-        "executor": executor.name, "slots": executor.slots, "cpus_per_trial": executor.cpus_per_trial,
-        "written_at": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
-    })
-    queue = [p.trial for p in planned if p.state != "complete"]
-    to_probe = {p.trial.name for p in planned if p.state == "probe"}
-    if export is not None:
-        for p in planned:
-            if p.state == "complete":
-                export_run(out / p.trial.name, Path(export) / p.trial.name)
-    not_before: dict[str, float] = {}
-    announced: set[str] = set()
-    eta = _Eta(planned)
-    t0 = time.monotonic()
-    bar = tqdm(total=len(planned), initial=report.complete, desc="sweep", unit="trial", dynamic_ncols=True,
-               disable={True: False, False: True, None: None}[progress], file=sys.stderr)
-    def say_default(line: str) -> None:
-        tqdm.write(line, file=sys.stdout)
-        sys.stdout.flush()  # a sweep's stdout is usually a log file (nohup): a line per trial as it finishes
-
-    say = echo or say_default
-
-    def status_text() -> str:
-        return (f"{report.complete}/{report.total} done, {len(executor.running())} running, "
-                f"{len(report.failed)} failed, eta {format_duration(eta.seconds_left())}")
-
-    def completed(name: str) -> None:
-        if export is not None:
-            export_run(out / name, Path(export) / name)
-        report.complete += 1
-        eta.finish(name)
-        bar.update(1)
-
-    def handle(outcome: Outcome) -> None:
-        name = outcome.trial.name
-        report.outcomes.append(outcome)
-        if outcome.status == "busy":
-            queue.append(outcome.trial)  # another process got there first: look again later
-            not_before[name] = time.monotonic() + _BUSY_BACKOFF_S
-            return
-        if outcome.status == "complete":
-            completed(name)
-        elif outcome.status == "interrupted" and stop["signal"] is not None:
-            report.stopped.append(name)
-        else:
-            report.failed.append(name)
-            eta.drop(name)
-            bar.update(1)
-        say(f"{_summary(outcome, out)}  [{status_text()}]")
-
-    try:
-        with stop_on_signals("stopping the running trials (each checkpoints)") as stop:
-            while (queue or executor.running()) and stop["signal"] is None:
-                now = time.monotonic()
-                for trial in [t for t in queue if not_before.get(t.name, 0) <= now]:
-                    if len(executor.running()) >= executor.slots:
-                        break
-                    pid = _busy_holder(trial, out)
-                    if pid is not None:
-                        if busy == "skip":
-                            queue.remove(trial)
-                            report.skipped.append(trial.name)
-                            eta.drop(trial.name)
-                            say(f"skipped {trial.name}: held by PID {pid or '?'}")
-                            continue
-                        not_before[trial.name] = now + _BUSY_BACKOFF_S
-                        if trial.name not in announced:
-                            announced.add(trial.name)
-                            say(f"waiting {trial.name}: held by PID {pid or '?'} (another sweep or tolman train)")
-                        continue
-                    queue.remove(trial)
-                    if trial.name in announced and _completed_elsewhere(trial, out):
-                        # The process it waited for finished it: nothing to run (no second session, no "done").
-                        completed(trial.name)
-                        say(f"skipped {trial.name}: completed by the process it waited for")
-                        continue
-                    if trial.name not in to_probe:
-                        eta.start_clock()
-                    executor.submit(trial)
-                for outcome in executor.wait(timeout=1.0 if executor.running() else 0.0):
-                    handle(outcome)
-                if not executor.running() and queue:
-                    time.sleep(min(1.0, max(0.0, min(not_before.get(t.name, 0) for t in queue) - time.monotonic())))
-                eta.refresh(executor.running(), out)
-                bar.set_postfix_str(status_text(), refresh=False)
-                bar.refresh()
-            if stop["signal"] is not None:
-                report.stopped_by = stop["signal"]
-                for outcome in executor.stop():
-                    handle(outcome)
-                report.stopped.extend(t.name for t in queue)
-    finally:
-        bar.close()
-    report.wall_s = time.monotonic() - t0
-    return report
+    planned = plan(trials, Path(out), schedules)
+    return SweepRun(planned, Path(out), executor, busy=busy, progress=progress, echo=echo, export=export).run()
