@@ -16,7 +16,7 @@ from gymnasium import spaces
 
 import tolman  # noqa: F401  (registers the ids)
 from tolman.agents.train import TrainConfig, train
-from tolman.agents.train.evaluation import EVAL_COLUMNS, HeldOutEvaluator, eval_protocol
+from tolman.agents.train.evaluation import EVAL_COLUMNS, HeldOutEvaluator, env_episode_limit, eval_protocol
 from tolman.agents.train.manifest import SWITCH_RULE
 from tolman.bench import horizon_limits, measure_horizon, random_walk
 from tolman.cli import main as cli_main
@@ -120,8 +120,9 @@ class _Idle:
 
 def _evaluate_fake(tmp_path: Path, **limits: int) -> dict[str, dict[str, str]]:
     split = EvalSplit(_CYCLE, {}, "eval", per_goal=True, held_out_kwarg="held_out_goal")
-    evaluator = HeldOutEvaluator(split, {}, episodes=3, deterministic=False, seed=0, csv_path=tmp_path / "eval.csv",
-                                 tight_limit=10, held_out_goal=2, **limits)
+    evaluator = HeldOutEvaluator(split, {}, max_episode_steps=env_episode_limit(_CYCLE), episodes=3,
+                                 deterministic=False, seed=0, csv_path=tmp_path / "eval.csv", tight_limit=10,
+                                 held_out_goal=2, **limits)
     _GoalCycleEnv.steps_taken = 0
     try:
         evaluator.evaluate(_Idle())
@@ -164,12 +165,14 @@ def test_with_the_full_limit_nothing_is_unfinished_and_success_within_the_tight_
 
 
 def test_the_protocol_of_the_mazes_is_bounded_and_the_rooms_keep_their_limit() -> None:
-    cross = eval_protocol(get_spec("Tolman/CrossMaze-v0").eval_split.resolved("Tolman/CrossMaze-v0"), {}, 12)
+    cross = eval_protocol(get_spec("Tolman/CrossMaze-v0").eval_split.resolved("Tolman/CrossMaze-v0"),
+                          env_episode_limit("Tolman/CrossMaze-v0"), 12)
     assert (cross.max_episode_steps, cross.episode_limit, cross.tight_limit) == (20_000, 5_000, 500)
     assert cross.episodes == 12 and cross.step_budget == 60_000
-    shorter = eval_protocol(EvalSplit("Tolman/CrossMaze-v0", per_goal=True), {"max_episode_steps": 300}, 12)
+    shorter = eval_protocol(EvalSplit("Tolman/CrossMaze-v0", per_goal=True),
+                            env_episode_limit("Tolman/CrossMaze-v0", {"max_episode_steps": 300}), 12)
     assert (shorter.max_episode_steps, shorter.episode_limit, shorter.tight_limit) == (300, 300, 300)
-    room = eval_protocol(EvalSplit("Tolman/RoomUnseen-v0"), {}, 40)
+    room = eval_protocol(EvalSplit("Tolman/RoomUnseen-v0"), env_episode_limit("Tolman/RoomSeen-v0"), 40)
     assert (room.max_episode_steps, room.episode_limit, room.tight_limit, room.episodes) == (50, 50, 50, 40)
 
 
@@ -179,7 +182,7 @@ def test_the_protocol_of_the_mazes_is_bounded_and_the_rooms_keep_their_limit() -
 ])
 def test_bad_evaluation_limits_name_the_argument(kwargs: dict[str, Any], name: str) -> None:
     with pytest.raises(ValueError, match=name):
-        eval_protocol(EvalSplit("Tolman/CrossMaze-v0"), {}, 12, **kwargs)
+        eval_protocol(EvalSplit("Tolman/CrossMaze-v0"), 20_000, 12, **kwargs)
 
 
 # -------------------------------------------------------------------------------- switches in long episodes

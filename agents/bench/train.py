@@ -32,6 +32,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
 from tolman.agents.learners.rnd import RNDCallback, RNDRewardWrapper
 from tolman.agents.learners.sequence_buffer import MinibatchSpec
 from tolman.agents.train.envs import cpu_count, learner_env_kwargs, make_vec_env
+from tolman.agents.train.evaluation import env_episode_limit
 from tolman.agents.train.recipes import ROLLOUT_BATCH, Recipe, load_recipe
 from tolman.agents.train.threads import ThreadSwitch
 
@@ -128,9 +129,12 @@ class _Timer(BaseCallback):
 
 
 def _zero_cost_venv(env_id: str, kwargs: dict[str, Any], n_envs: int) -> tuple[VecEnv, str]:
+    # The zero-cost env ends its episodes where the real one does: the run's limit, by the trainer's own rule.
+    length = env_episode_limit(env_id, kwargs)
+    if length is None:
+        raise ValueError(f"--env {env_id} has no episode limit; the zero-cost ceiling needs one (max_episode_steps)")
     probe = gym.make(env_id, **kwargs)
     obs_space, act_space = probe.observation_space, probe.action_space
-    length = probe.spec.max_episode_steps if probe.spec and probe.spec.max_episode_steps else 500
     probe.close()
     venv = DummyVecEnv([lambda: ZeroCostEnv(obs_space, act_space, length) for _ in range(n_envs)])
     return venv, _obs_label(obs_space)

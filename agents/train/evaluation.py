@@ -102,15 +102,17 @@ class EvalProtocol:
 
 def eval_protocol(
     split: EvalSplit,
-    env_kwargs: dict[str, Any],
+    max_episode_steps: int | None,
     episodes: int,
     *,
     deterministic: bool = False,
     episode_limit: int | None = None,
     tight_limit: int | None = None,
 ) -> EvalProtocol:
-    """The :class:`EvalProtocol` of ``split`` for a run whose training envs take ``env_kwargs``.
+    """The :class:`EvalProtocol` of ``split`` for a run whose episodes end at ``max_episode_steps``.
 
+    :param max_episode_steps: the run's episode limit, resolved once per run (:func:`env_episode_limit` of the
+        training env); None: the env has none, so the evaluation's own limit is "the" limit.
     :param episodes: requested episodes per evaluation; per-goal splits round up to whole goal cycles per lane.
     :param episode_limit: evaluation episode limit (default :data:`DEFAULT_EPISODE_LIMIT`), capped at the env's.
     :param tight_limit: limit of ``success_tight`` (default :data:`DEFAULT_TIGHT_LIMIT`), capped likewise.
@@ -120,8 +122,7 @@ def eval_protocol(
     cap = positive_int("episode_limit", DEFAULT_EPISODE_LIMIT if episode_limit is None else episode_limit)
     tight = positive_int("tight_limit", DEFAULT_TIGHT_LIMIT if tight_limit is None else tight_limit)
     # An env without a time limit has only the evaluation's: an episode stopped there timed out at "the" limit.
-    full = env_episode_limit(split.env_id or "", env_kwargs) if split.env_id else None
-    full = cap if full is None else full
+    full = cap if max_episode_steps is None else positive_int("max_episode_steps", max_episode_steps)
     cap = min(cap, full)
     lanes = min(_MAX_EVAL_ENVS, episodes)
     if split.per_goal:
@@ -236,6 +237,7 @@ class HeldOutEvaluator:
     :param env_kwargs: the training env's kwargs; the split's kwargs and ``reward="sparse"`` go on top (eval
         returns are unshaped whatever the schedule), and the eval envs' time limit is the protocol's
         ``episode_limit``.
+    :param max_episode_steps: the run's episode limit (:func:`env_episode_limit`, resolved once by the trainer).
     :param episodes: episodes per evaluation (see :func:`eval_protocol` for the rounding).
     :param deterministic: greedy actions instead of sampled ones.
     :param seed: seed of the eval episodes (the same at every evaluation, so evaluations compare).
@@ -252,6 +254,7 @@ class HeldOutEvaluator:
         split: EvalSplit,
         env_kwargs: dict[str, Any],
         *,
+        max_episode_steps: int | None,
         episodes: int,
         deterministic: bool,
         seed: int,
@@ -263,7 +266,7 @@ class HeldOutEvaluator:
     ) -> None:
         self.split = split
         self.held_out_goal = held_out_goal if split.per_goal else None
-        self.protocol = eval_protocol(split, env_kwargs, episodes, deterministic=deterministic,
+        self.protocol = eval_protocol(split, max_episode_steps, episodes, deterministic=deterministic,
                                       episode_limit=episode_limit, tight_limit=tight_limit)
         self.env_kwargs = {**env_kwargs, **split.kwargs, "reward": "sparse",
                            "max_episode_steps": self.protocol.episode_limit}

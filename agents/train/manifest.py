@@ -11,11 +11,10 @@ from typing import TYPE_CHECKING, Any
 
 import torch
 
-from tolman.agents.train.evaluation import env_episode_limit, eval_protocol
-
 if TYPE_CHECKING:
     from tolman.agents.train.config import TrainConfig
     from tolman.agents.train.envs import EvalSplit
+    from tolman.agents.train.evaluation import EvalProtocol
     from tolman.agents.train.recipes import Recipe
     from tolman.agents.train.resume import ResumePoint
     from tolman.schedules import Schedule
@@ -81,7 +80,9 @@ def initial_manifest(
     identity: dict[str, Any],
     env_id: str,
     env_kwargs: dict[str, Any],
+    max_episode_steps: int | None,
     eval_split: EvalSplit,
+    evaluation: EvalProtocol,
     schedule: Schedule,
     recipe: Recipe,
     n_envs: int,
@@ -123,11 +124,10 @@ def initial_manifest(
         "format": MANIFEST_FORMAT,
         "run_name": point.run_dir.name,
         "config": dict(identity),
-        "env": {"id": env_id, "kwargs": env_kwargs, "max_episode_steps": env_episode_limit(env_id, env_kwargs)},
+        "env": {"id": env_id, "kwargs": env_kwargs, "max_episode_steps": max_episode_steps},
         "eval_env": {"id": eval_split.env_id, "kwargs": {**env_kwargs, **eval_split.kwargs},
                      "split": eval_split.split, "eval_on_training_env": eval_split.split == "train"},
-        "evaluation": eval_protocol(eval_split, env_kwargs, int(cfg.eval_episodes or recipe.eval["episodes"]),
-                                    deterministic=bool(recipe.eval["deterministic"])).to_dict(),
+        "evaluation": evaluation.to_dict(),
         "schedule": {"spec": cfg.schedule, **schedule.to_dict(), "switch_rule": SWITCH_RULE,
                      "stage_modes_by_step": [[0, schedule.stages[0]],
                                              *[[t, m] for t, m in zip(schedule.switch_steps, schedule.stages[1:],

@@ -48,7 +48,7 @@ from tolman.agents.rundir.lock import run_dir_lock
 from tolman.agents.train.callbacks import AtomicCSVWriter, EveryStepsCallback, ProgressCallback, StopFlagCallback
 from tolman.agents.train.config import TrainConfig
 from tolman.agents.train.envs import check_env_id, cpu_count, eval_split_for, learner_env_kwargs, make_vec_env
-from tolman.agents.train.evaluation import EVAL_COLUMNS, HeldOutEvaluator
+from tolman.agents.train.evaluation import EVAL_COLUMNS, HeldOutEvaluator, env_episode_limit
 from tolman.agents.train.manifest import initial_manifest, now_iso, package_versions
 from tolman.agents.train.recipes import Recipe, load_recipe
 from tolman.agents.train.resume import ResumePoint, resume_point, run_identity
@@ -203,8 +203,11 @@ def _begin_session(
     if split.split == "train":
         print(f"tolman: warning: {env_id} has no held-out eval split; evaluating on the training env "
               "(recorded as eval_env.eval_on_training_env in the manifest)", file=sys.stderr)
+    # The run's episode limit, resolved once: the manifest and the evaluation protocol both carry this value.
+    max_episode_steps = env_episode_limit(env_id, env_kwargs)
     evaluator = HeldOutEvaluator(
-        split, env_kwargs, episodes=int(cfg.eval_episodes or recipe.eval["episodes"]),
+        split, env_kwargs, max_episode_steps=max_episode_steps,
+        episodes=int(cfg.eval_episodes or recipe.eval["episodes"]),
         deterministic=bool(recipe.eval["deterministic"]), seed=cfg.seed + 1_000_003,
         csv_path=point.run_dir / "eval.csv", rows=point.eval_rows(),
         held_out_goal=split.held_out_goal(env_id, env_kwargs),
@@ -214,8 +217,9 @@ def _begin_session(
                    "git": git_info(), "versions": package_versions()}
     n_envs = int(point.old["n_envs"]) if point.old is not None else int(cfg.n_envs or recipe.n_envs or cpu_count())
     run.manifest = initial_manifest(
-        cfg, identity=run_identity(cfg), env_id=env_id, env_kwargs=env_kwargs, eval_split=split, schedule=schedule,
-        recipe=recipe, n_envs=n_envs, device=device, point=point, session=run.session,
+        cfg, identity=run_identity(cfg), env_id=env_id, env_kwargs=env_kwargs, max_episode_steps=max_episode_steps,
+        eval_split=split, evaluation=evaluator.protocol, schedule=schedule, recipe=recipe, n_envs=n_envs,
+        device=device, point=point, session=run.session,
     )
     run.write_manifest()
     return run
