@@ -12,14 +12,14 @@ from tolman.layout import load_layout
 from tolman.maze_env import Episode, Placement, TolmanEnv
 from tolman.potentials import RadialPotential
 from tolman.tiles import TileSpec
+from tolman.validation import positive_int
 
 SPLITS = ("train", "eval")
 
 
 def maze_tiles(texture_seed: int, wall_families: tuple[str, ...], floor_families: tuple[str, ...]) -> dict:
     """Wall and floor tiles drawn from ``texture_seed`` alone, so the level seed is the only input."""
-    if isinstance(texture_seed, bool) or not isinstance(texture_seed, int | np.integer) or texture_seed < 0:
-        raise ValueError(f"texture_seed must be a non-negative int, got {texture_seed!r}")
+    positive_int("texture_seed", texture_seed, allow_zero=True)
     rng = np.random.default_rng([int(texture_seed), 0x7A11])
     wall = str(rng.choice(wall_families))
     floor = str(rng.choice(floor_families))

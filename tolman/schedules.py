@@ -31,6 +31,7 @@ from decimal import Decimal, InvalidOperation
 from typing import Any
 
 from tolman.potentials import REWARD_MODES
+from tolman.validation import positive_int
 
 __all__ = [
     "BUILTIN_SCHEDULES",
@@ -255,8 +256,7 @@ def parse_schedule(spec: str, *, total_steps: int, c_points: tuple[int, int, int
         (:func:`tolman.agents.train.transition_points.resolve_c_points`); required only by ``s2d-cK``/``d2s-cK``.
     :raises ValueError: with the reason and the offending text.
     """
-    if isinstance(total_steps, bool) or not isinstance(total_steps, int) or total_steps <= 0:
-        raise ValueError(f"total_steps must be a positive int, got {total_steps!r}")
+    positive_int("total_steps", total_steps)
     if not isinstance(spec, str) or not spec.strip():
         raise ValueError(f"empty schedule spec {spec!r}; known schedules: {', '.join(BUILTIN_SCHEDULES)}")
     name = spec.strip()

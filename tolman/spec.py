@@ -12,6 +12,8 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
+from tolman.validation import positive_int
+
 __all__ = ["DEFAULT_C_FRACTIONS", "EvalSplit", "MazeSpec", "TransitionBudget"]
 
 #: C1/C2/C3 as fractions of ``--steps`` for envs without a paper budget: the paper's maze points (1M, 2M, 3M of
@@ -114,9 +116,7 @@ class MazeSpec:
         module, _, attr = str(self.entry_point).partition(":")
         if not module or not attr:
             raise ValueError(f"entry_point must look like 'package.module:Class', got {self.entry_point!r}")
-        steps = self.max_episode_steps
-        if isinstance(steps, bool) or not isinstance(steps, int) or steps <= 0:
-            raise ValueError(f"max_episode_steps must be a positive int, got {steps!r}")
+        positive_int("max_episode_steps", self.max_episode_steps)
         if not isinstance(self.eval_split, EvalSplit):
             raise ValueError(
                 f"eval_split must be an EvalSplit (EvalSplit.training_env() for none), got {self.eval_split!r}"

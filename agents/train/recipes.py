@@ -36,6 +36,8 @@ from typing import Any
 
 import yaml
 
+from tolman.validation import positive_int
+
 __all__ = ["BUILTIN_RECIPES", "ROLLOUT_BATCH", "Recipe", "load_recipe", "recipe_path"]
 
 #: Built-in recipe names -> YAML file next to this module.
@@ -312,8 +314,8 @@ def load_recipe(name_or_path: str, env_id: str) -> Recipe:
         if key in env_kwargs:
             raise ValueError(f"{where}: env_kwargs.{key} is set by the schedule / the learner's gamma")
     n_envs = section.get("n_envs")
-    if n_envs is not None and (isinstance(n_envs, bool) or not isinstance(n_envs, int) or n_envs < 1):
-        raise ValueError(f"{where}: n_envs must be a positive int, got {n_envs!r}")
+    if n_envs is not None:
+        positive_int(f"{where}: n_envs", n_envs)
     recipe = Recipe(
         name=name_or_path,
         env_id=env_id,

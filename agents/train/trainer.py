@@ -82,10 +82,8 @@ def default_run_dir(env_id: str, schedule: str, seed: int) -> Path:
 
 
 def _validate(cfg: TrainConfig) -> None:
-    if isinstance(cfg.steps, bool) or not isinstance(cfg.steps, int) or cfg.steps <= 0:
-        raise ValueError(f"steps must be a positive number of env steps, got {cfg.steps!r}")
-    if isinstance(cfg.seed, bool) or not isinstance(cfg.seed, int) or cfg.seed < 0:
-        raise ValueError(f"seed must be a non-negative int, got {cfg.seed!r}")
+    positive_int("steps", cfg.steps)
+    positive_int("seed", cfg.seed, allow_zero=True)
     for name, allow_zero in (("n_envs", False), ("checkpoint_every", False), ("eval_every", True),
                              ("eval_episodes", False), ("torch_threads", False)):
         if getattr(cfg, name) is not None:  # None: the default

@@ -30,6 +30,7 @@ from fractions import Fraction
 from tolman.registry import get_spec
 from tolman.schedules import Schedule, parse_schedule, uses_c_points
 from tolman.spec import DEFAULT_C_FRACTIONS
+from tolman.validation import positive_int
 
 __all__ = ["resolve_c_points", "schedule_for_env"]
 
@@ -52,8 +53,7 @@ def resolve_c_points(env_id: str, steps: int) -> tuple[int, int, int]:
             f"no transition points for env {env_id!r}: it is not registered with tolman.register; known envs: "
             f"{', '.join(env_ids())} (for other envs pass c_points to parse_schedule directly)"
         )
-    if isinstance(steps, bool) or not isinstance(steps, int) or steps <= 0:
-        raise ValueError(f"steps must be a positive int, got {steps!r}")
+    positive_int("steps", steps)
     if spec.budget is None:
         fractions = [Fraction(f).limit_denominator(1000) for f in DEFAULT_C_FRACTIONS]
     else:
