@@ -172,3 +172,21 @@ def test_legend_shows_recipe_files_by_name_unless_names_collide() -> None:
     both = ["r1/a.yaml", "r2/a.yaml"]
     assert _legend_labels(both) == {p: p for p in both}
     assert _legend_labels(["default", "mine/default.yaml"])["mine/default.yaml"] == "mine/default.yaml"
+
+
+def test_the_starvation_diagnostics_are_training_curves(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """goal_arrivals, shaping_nonzero and explained_variance come from progress.csv only (no eval series)."""
+    run_dir = protocol_run(tmp_path, "dense", 0)
+    with (run_dir / "progress.csv").open("w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["time/total_timesteps", "diagnostics/goal_arrivals", "diagnostics/shaping_nonzero",
+                    "train/explained_variance"])
+        w.writerows([[1024, 0, 0.0, ""], [2048, 3, 0.125, -0.5], [3072, 7, 0.25, 0.4]])
+    run = load_run(run_dir, metrics=["goal_arrivals", "shaping_nonzero", "explained_variance"])
+    np.testing.assert_array_equal(run.curve("goal_arrivals", "train")[1], [0, 3, 7])
+    np.testing.assert_array_equal(run.curve("shaping_nonzero", "train")[1], [0.0, 0.125, 0.25])
+    np.testing.assert_array_equal(run.curve("explained_variance", "train")[0], [2048, 3072])
+    assert not any(source == "eval" for _, source in run.curves)
+    out = tmp_path / "diag.png"
+    assert cli_main(["curves", str(run_dir), "--out", str(out), "--metric", "goal_arrivals"]) == 0
+    assert out.is_file() and "goal_arrivals" in out.with_suffix(".csv").read_text()

@@ -601,3 +601,36 @@ def test_sequence_minibatch_recipe_trains_resumes_and_records_threads(tmp_path: 
         recipe.write_text(FAKE_RECIPE.replace("  batch_size: 64\n", "  minibatch: {sequences: envs, count: 5}\n"))
         train(TrainConfig(**{**base, "out": tmp_path / "bad"}))
     assert not (tmp_path / "bad").exists()
+
+
+def test_training_diagnostics_count_goal_arrivals_and_shaped_steps() -> None:
+    """Known arrivals on a scripted rollout: successes only at episode ends, per env; shaping non-zero in 3 of 8
+    env steps; the counts continue from a checkpoint's state on resume."""
+    from types import SimpleNamespace
+
+    from stable_baselines3.common.logger import Logger
+
+    from tolman.agents.train.callbacks import TrainingDiagnostics
+
+    def step(cb: TrainingDiagnostics, infos: list[dict[str, Any]], dones: list[bool]) -> None:
+        cb.locals = {"infos": infos, "dones": np.array(dones)}
+        cb._on_step()
+
+    logger = Logger(folder=None, output_formats=[])
+    cb = TrainingDiagnostics(2)
+    cb.model = SimpleNamespace(logger=logger)
+    won, lost, mid = {"is_success": True, "shaping": 0.0}, {"is_success": False, "shaping": 0.0}, {"shaping": 0.02}
+    step(cb, [mid, mid], [False, False])
+    step(cb, [won, lost], [True, True])               # env 0 arrives, env 1 times out
+    step(cb, [{"is_success": True, "shaping": 0.0}, mid], [False, False])  # success flag without an episode end
+    step(cb, [won, {"shaping": 0.0}], [True, False])  # env 0 arrives again
+    cb._on_rollout_end()
+    assert logger.name_to_value["diagnostics/goal_arrivals"] == 2
+    assert (logger.name_to_value["diagnostics/goal_arrivals_env0"],
+            logger.name_to_value["diagnostics/goal_arrivals_env1"]) == (2, 0)
+    assert logger.name_to_value["diagnostics/shaping_nonzero"] == pytest.approx(3 / 8)
+    resumed = TrainingDiagnostics(2, cb.state()["goal_arrivals"])
+    resumed.model = SimpleNamespace(logger=logger)
+    step(resumed, [lost, won], [True, True])
+    resumed._on_rollout_end()
+    assert logger.name_to_value["diagnostics/goal_arrivals"] == 3 and resumed.state() == {"goal_arrivals": [2, 1]}

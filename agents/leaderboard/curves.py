@@ -44,13 +44,13 @@ class Metric:
     """One quantity ``tolman curves`` can draw.
 
     :ivar train_column: its ``progress.csv`` column (None: the training log has no such series).
-    :ivar eval_column: its ``eval.csv`` column.
+    :ivar eval_column: its ``eval.csv`` column (None: a training diagnostic, with no held-out series).
     :ivar label: the y-axis label.
     :ivar rate: a fraction in [0, 1] (fixed y-range).
     """
 
     train_column: str | None
-    eval_column: str
+    eval_column: str | None
     label: str
     rate: bool
 
@@ -62,6 +62,10 @@ METRICS: dict[str, Metric] = {
     "episode_length": Metric("rollout/ep_len_mean", "episode_length", "mean episode length (steps)", False),
     "episode_length_median": Metric(None, "episode_length_median", "median episode length (steps)", False),
     "return": Metric("rollout/ep_rew_mean", "return", "unshaped return", False),
+    # Diagnostics that tell a reward-starved run from a learning one (TrainingDiagnostics, SB3's logger).
+    "goal_arrivals": Metric("diagnostics/goal_arrivals", None, "training goal arrivals so far", False),
+    "shaping_nonzero": Metric("diagnostics/shaping_nonzero", None, "fraction of steps with non-zero shaping", True),
+    "explained_variance": Metric("train/explained_variance", None, "explained variance of the critic", False),
 }
 
 _SOURCES = ("train", "eval")
@@ -124,7 +128,8 @@ def load_run(run_dir: Path, group_by: str = "recipe", goal: str = "all",
         metric = METRICS[name]
         if metric.train_column is not None:
             curves[(name, "train")] = _floats(progress, "time/total_timesteps", metric.train_column)
-        curves[(name, "eval")] = _floats(evals, "step", metric.eval_column)  # empty for an eval.csv without it
+        if metric.eval_column is not None:
+            curves[(name, "eval")] = _floats(evals, "step", metric.eval_column)  # empty for an eval.csv without it
     return RunCurves(run_dir, GROUP_KEYS[group_by](manifest), str(manifest["env"]["id"]), int(manifest["seed"]),
                      curves, metrics)
 

@@ -18,7 +18,8 @@ from stable_baselines3.common.logger import KVWriter
 from tolman.agents.rundir.files import atomic_write_csv
 from tolman.agents.train.evaluation import evaluate  # re-exported: the episode runner now lives with evaluation
 
-__all__ = ["AtomicCSVWriter", "EveryStepsCallback", "ProgressCallback", "StopFlagCallback", "evaluate"]
+__all__ = ["AtomicCSVWriter", "EveryStepsCallback", "ProgressCallback", "StopFlagCallback", "TrainingDiagnostics",
+           "evaluate"]
 
 
 class AtomicCSVWriter(KVWriter):
@@ -157,3 +158,47 @@ class ProgressCallback(BaseCallback):
             self.bar.close()
             self.bar = None
 
+
+
+class TrainingDiagnostics(BaseCallback):
+    """What tells a reward-starved run from a learning one, in ``progress.csv`` at every log dump:
+
+    * ``diagnostics/goal_arrivals``: training episodes that ended in success (``info["is_success"]`` at the
+      episode's end) so far, over all envs, and ``diagnostics/goal_arrivals_env{i}`` per env; carried across
+      resumes in the checkpoint (:meth:`state`);
+    * ``diagnostics/shaping_nonzero``: the fraction of env steps whose shaping term ``info["shaping"]`` was
+      non-zero, averaged over the rollouts since the last dump (0 throughout a sparse stage, and in a dense
+      stage while the policy never comes near a goal: Φ is non-zero only close to one).
+
+    The critic's explained variance is SB3's own ``train/explained_variance``.
+
+    :param n_envs: training envs.
+    :param arrivals: per-env arrivals of the earlier sessions (a resumed checkpoint's :meth:`state`).
+    """
+
+    def __init__(self, n_envs: int, arrivals: list[int] | None = None) -> None:
+        super().__init__()
+        self.arrivals = [int(a) for a in arrivals] if arrivals else [0] * int(n_envs)
+        if len(self.arrivals) != n_envs:
+            raise ValueError(f"arrivals: {len(self.arrivals)} counts for {n_envs} envs")
+        self._steps = 0
+        self._shaped = 0
+
+    def _on_step(self) -> bool:
+        for env, (info, done) in enumerate(zip(self.locals["infos"], self.locals["dones"], strict=True)):
+            self._shaped += info.get("shaping", 0.0) != 0.0
+            self.arrivals[env] += bool(done and info.get("is_success"))
+        self._steps += len(self.locals["infos"])
+        return True
+
+    def _on_rollout_end(self) -> None:
+        if self._steps:
+            self.logger.record_mean("diagnostics/shaping_nonzero", self._shaped / self._steps)
+        self.logger.record("diagnostics/goal_arrivals", sum(self.arrivals))
+        for env, count in enumerate(self.arrivals):
+            self.logger.record(f"diagnostics/goal_arrivals_env{env}", count)
+        self._steps = self._shaped = 0
+
+    def state(self) -> dict[str, Any]:
+        """For the checkpoint: ``{"goal_arrivals": [per env]}``."""
+        return {"goal_arrivals": list(self.arrivals)}

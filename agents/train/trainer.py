@@ -45,7 +45,13 @@ from tolman.agents.rundir.checkpoints import Checkpoint, save_checkpoint
 from tolman.agents.rundir.files import atomic_write_json
 from tolman.agents.rundir.git_state import git_info
 from tolman.agents.rundir.lock import run_dir_lock
-from tolman.agents.train.callbacks import AtomicCSVWriter, EveryStepsCallback, ProgressCallback, StopFlagCallback
+from tolman.agents.train.callbacks import (
+    AtomicCSVWriter,
+    EveryStepsCallback,
+    ProgressCallback,
+    StopFlagCallback,
+    TrainingDiagnostics,
+)
 from tolman.agents.train.config import TrainConfig
 from tolman.agents.train.envs import check_env_id, cpu_count, eval_split_for, learner_env_kwargs, make_vec_env
 from tolman.agents.train.evaluation import EVAL_COLUMNS, HeldOutEvaluator, env_episode_limit
@@ -116,6 +122,7 @@ class _Run:
         self.schedule_cb: RewardScheduleCallback | None = None
         self.threads_cb: ThreadSwitch | None = None
         self.progress_cb: ProgressCallback | None = None
+        self.diagnostics_cb: TrainingDiagnostics | None = None
         self.rnd: RNDRewardWrapper | None = None
         self.last_checkpoint_step: int | None = None
         self.session: dict[str, Any] = {}
@@ -147,6 +154,7 @@ class _Run:
         with self._paused():
             state = {
                 "stage_switches": list(self.schedule_cb.stage_switches) if self.schedule_cb else [],
+                "diagnostics": self.diagnostics_cb.state() if self.diagnostics_cb else {},
                 "steps": self.cfg.steps,
                 "schedule": self.schedule.to_dict(),
             }
@@ -312,6 +320,9 @@ def _callbacks(run: _Run, recipe: Recipe, point: ResumePoint, extra: Sequence[Ba
         # evaluating at its checkpoint step (off the grid, and up to 60k env steps in the mazes per resume).
         at_zero = point.start == 0 and not run.evaluator.has_step(0)
         hooks.append(EveryStepsCallback(max(eval_every, 1), run.evaluate, at_start=at_zero))
+    earlier = (point.ckpt.state.get("diagnostics") or {}).get("goal_arrivals") if point.ckpt else None
+    run.diagnostics_cb = TrainingDiagnostics(int(run.manifest["n_envs"]), earlier)
+    hooks.append(run.diagnostics_cb)
     hooks.append(run.progress_cb)
     hooks.extend(extra)
     return hooks
