@@ -70,9 +70,10 @@ def _sections(rows: Sequence[Mapping[str, Any]]) -> dict[tuple[str, str, str, st
 
 
 def markdown(board_rows: Sequence[Mapping[str, Any]], poi_rows: Sequence[Mapping[str, Any]],
-             note: str = "") -> str:
+             note: str = "", runs: Sequence[Mapping[str, Any]] = ()) -> str:
     """Per (env, kwargs, split, recipe): one table of IQM [95 % CI] per schedule and metric, then the probability
-    of improvement of each S2D variant over each other schedule."""
+    of improvement of each S2D variant over each other schedule; last, the ``runs`` that are copies of another
+    (:mod:`tolman.agents.leaderboard.copies`), if any."""
     lines = ["# Leaderboard", "",
              "IQM over complete runs with its 95 % stratified-bootstrap CI (rliable's statistics; a cell's CI depends "
              "only on its own runs); *n* is the number of complete runs, *+k* incomplete runs left out. Metrics are "
@@ -118,7 +119,36 @@ def markdown(board_rows: Sequence[Mapping[str, Any]], poi_rows: Sequence[Mapping
                     f"{float(found[b]['probability']):.2f} [{float(found[b]['ci_low']):.2f}, "
                     f"{float(found[b]['ci_high']):.2f}]" if b in found else "–" for b in baselines) + " |")
             lines.append("")
-    return "\n".join(lines)
+    return "\n".join(lines + _copy_lines(runs))
+
+
+def _copy_lines(runs: Sequence[Mapping[str, Any]]) -> list[str]:
+    """The flagged runs: an identical eval.csv, or an S2D run that matched Only Sparse well past its switch."""
+    def unchanged_past_switch(row: Mapping[str, Any]) -> bool:
+        # Against the step the first env actually switched (episode boundaries: up to an episode after T), so
+        # the evaluation right after T, which no switch can have reached yet, does not count.
+        until = to_float(row.get("same_as_sparse_until"))
+        switched = to_float(str(row.get("switched_at") or "").split(";")[0].split("-")[0])
+        return until is not None and switched is not None and until > switched
+
+    flagged = [r for r in runs if r.get("identical_to") or unchanged_past_switch(r)]
+    if not flagged:
+        return []
+    lines = ["## Runs that are copies", "",
+             "A run whose `eval.csv` is byte-identical to another's is not an independent sample (for runs that fail "
+             "every episode this may also be two policies that fail alike; `progress.csv` tells them apart). An S2D "
+             "run's *same as Only Sparse until* is its last evaluation that still matched the same seed's Only "
+             "Sparse run, shown where it comes after the first env actually switched: the switch changed nothing "
+             "before that step.", "",
+             "| run | schedule | seed | first switch | identical to | same as Only Sparse until |",
+             "|---|---|---|---|---|---|"]
+    for row in sorted(flagged, key=lambda r: (str(r["env"]), str(r["kwargs"]), int(r["seed"]), schedule_order(
+            str(r["schedule"])))):
+        first = str(row.get("switched_at") or "").split(";")[0].split("-")[0] or "–"
+        twin = Path(str(row["identical_to"])).name if row.get("identical_to") else "–"
+        lines.append(f"| {Path(str(row['run_dir'])).name} | {row['schedule']} | {row['seed']} | {first} | {twin} | "
+                     f"{row['same_as_sparse_until'] if unchanged_past_switch(row) else '–'} |")
+    return [*lines, ""]
 
 
 def _paper_lines(rows: Sequence[Mapping[str, Any]]) -> list[str]:

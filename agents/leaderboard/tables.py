@@ -27,6 +27,7 @@ from typing import Any
 
 import numpy as np
 
+from tolman.agents.leaderboard.copies import COPY_COLUMNS, flag_copies
 from tolman.agents.leaderboard.stats import DEFAULT_REPS, iqm_estimates, poi_estimates
 from tolman.agents.rundir.git_state import tree_id
 from tolman.agents.rundir.results import EVAL_METRICS, RunResults, find_run_dirs, read_run, to_float
@@ -41,7 +42,8 @@ METRICS: dict[str, int] = {"success_rate": 1, "success_tight": 1, "success_auc":
                            "episode_length_median": -1, "return": 1, "sharpness": 0}
 RUN_COLUMNS = ("run", "run_dir", "status", "env", "kwargs", "split", "recipe", "schedule", "stages", "switch_steps",
                "switched_at", "seed", "steps", "num_timesteps", "max_episode_steps", "final_step", "n_episodes",
-               "n_unfinished", *METRICS, "wall_s", "code_version", "git_sha", "git_dirty", "tolman_version")
+               "n_unfinished", *METRICS, "wall_s", "code_version", "git_sha", "git_dirty", "tolman_version",
+               *COPY_COLUMNS)
 BOARD_COLUMNS = ("env", "kwargs", "split", "recipe", "schedule", "steps", "n_runs", "n_incomplete", "metric", "iqm",
                  "mean", "ci_low", "ci_high")
 POI_COLUMNS = ("env", "kwargs", "split", "recipe", "steps", "metric", "method", "baseline", "n_method", "n_baseline",
@@ -198,12 +200,14 @@ def collect(paths: Sequence[Path], goal: str | None = None) -> tuple[list[dict[s
     run_dirs = find_run_dirs(paths)
     if not run_dirs:
         raise ValueError(f"no RUN_DIRs (folders with manifest.json) under {', '.join(map(str, paths))}")
-    runs, curves = [], []
+    runs, curves, manifests = [], [], []
     for run_dir in run_dirs:
         results = read_run(run_dir, goal)
         row = run_row(results)
         runs.append(row)
+        manifests.append(results.manifest)
         curves.extend(_curve_rows(results, row))
+    flag_copies(runs, manifests)
     return runs, curves
 
 
