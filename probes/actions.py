@@ -108,6 +108,8 @@ def plot_comparison(path: Path, results: Sequence[tuple[ProbeRun, list[dict[str,
         ax.set_ylim(0, 1)
         ax.grid(alpha=0.3)
     axes[0].set_ylabel("action frequency")
-    axes[-1].legend(fontsize=6, loc="best")
-    fig.tight_layout()
+    # outside the panels, below them: inside, it covered a run's line
+    handles, labels = axes[-1].get_legend_handles_labels()
+    fig.legend(handles, labels, fontsize=6, loc="lower center", ncol=min(len(labels), 4), frameon=False)
+    fig.tight_layout(rect=(0, 0.06 + 0.04 * ((len(labels) - 1) // 4), 1, 1))
     return save_figure(fig, path)

@@ -164,7 +164,9 @@ def add_bench_probes_parser(subparsers: Any) -> argparse.ArgumentParser:
                         help="checkpoints the step-by-step baseline is timed on (default 2)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--torch-threads", type=int, default=1, help="torch intra-op threads (default 1)")
-    parser.add_argument("--csv", type=Path, default=Path("results/bench_probes.csv"))
+    from tolman.bench import CSV_HELP, default_csv
+
+    parser.add_argument("--csv", type=Path, default=default_csv("probes"), help=CSV_HELP)
     parser.set_defaults(func=_run)
     return parser
 
@@ -175,6 +177,9 @@ def main(argv: list[str] | None = None) -> int:
     add_bench_probes_parser(parser.add_subparsers(dest="bench", required=True))
     args = parser.parse_args(["probes", *(argv if argv is not None else sys.argv[1:])])
     try:
+        from tolman.validation import output_file
+
+        output_file("--csv", args.csv, create_parents=True)
         return args.func(args)
     except ValueError as exc:
         print(f"tolman: error: {exc}", file=sys.stderr)

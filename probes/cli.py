@@ -30,14 +30,26 @@ ALL = ("rnn-distance", "actions", "heatmap", "map-decoding", "landscape", "sharp
 def _runs(args: argparse.Namespace) -> list[ProbeRun]:
     import torch
 
-    from tolman.probes.loader import load_run
-    from tolman.validation import positive_int
+    from tolman.probes.loader import load_run, warn
+    from tolman.validation import non_negative_seed, output_dir, positive_int
 
     positive_int("--torch-threads", args.torch_threads)
+    non_negative_seed("--seed", args.seed)
+    for flag in ("episodes", "max_episodes", "bins_per_cell", "resolution", "batch_envs", "batch_steps"):
+        if getattr(args, flag, None) is not None:
+            positive_int("--" + flag.replace("_", "-"), getattr(args, flag))
+    if getattr(args, "folds", None) is not None and (isinstance(args.folds, bool) or args.folds < 2):
+        raise ValueError(f"--folds must be >= 2, got {args.folds}")
+    if len(args.run_dirs) > 1 or getattr(args, "pair", None):  # --out is written: check it before any probe runs
+        output_dir("--out", args.out)
     # One intra-op thread: on a small shared CPU more threads spin against each other (measured: see
     # TrainConfig.torch_threads).
     torch.set_num_threads(args.torch_threads)
-    return [load_run(d) for d in args.run_dirs]
+    runs = [load_run(d) for d in args.run_dirs]
+    for run in runs:
+        if run.manifest.get("status") == "running":
+            warn(f"{run.run_dir} is still training (manifest status 'running'): probing the checkpoints it has now")
+    return runs
 
 
 def _progress(args: argparse.Namespace) -> bool:

@@ -214,10 +214,12 @@ def draw_checkpoint(path: Path, env: Any, base_map: np.ndarray, result: HeatmapR
     fig, axes = plt.subplots(1, n, figsize=(min(3.2 * n * width / height + 0.6, 12), 3.6), squeeze=False)
     positive = result.occupancy[result.occupancy > 0]
     norm = LogNorm(vmin=max(positive.min(), 1e-4), vmax=positive.max()) if len(positive) else None
+    image = None
     for ax, g, occ in zip(axes[0], result.goals, result.occupancy, strict=True):
         ax.imshow(base_map, extent=(0, width, height, 0))
         heat = np.ma.masked_equal(occ, 0.0)
-        ax.imshow(heat, extent=(0, width, height, 0), cmap="plasma", norm=norm, alpha=0.75, interpolation="nearest")
+        image = ax.imshow(heat, extent=(0, width, height, 0), cmap="plasma", norm=norm, alpha=0.75,
+                          interpolation="nearest")
         info = result.paths.get(g)
         label = f"goal {g} ({result.episodes_per_goal[g]} ep.)"
         if info is not None:
@@ -229,7 +231,7 @@ def draw_checkpoint(path: Path, env: Any, base_map: np.ndarray, result: HeatmapR
             label += ", no success"
         gx, gy = tdm.to_pixel(goal_points[g][:, 0], goal_points[g][:, 1], PIXELS_PER_CELL)
         ax.plot(gx, gy, linestyle="none", marker="*", color="lime", markersize=11 if len(gx) == 1 else 7,
-                markeredgecolor="black")
+                markeredgecolor="black", label="goal point" if len(gx) == 1 else "goal point of each episode")
         if result.arms.get(g):
             total = sum(result.arms[g].values())
             first = result.arms[g][g] / total
@@ -237,10 +239,11 @@ def draw_checkpoint(path: Path, env: Any, base_map: np.ndarray, result: HeatmapR
         ax.set_title(label, fontsize=8)
         ax.set_xticks([])
         ax.set_yticks([])
-        if info is not None:
-            ax.legend(fontsize=6, loc="lower left")
+        ax.legend(fontsize=6, loc="best")
     fig.suptitle(title, fontsize=9)
     fig.tight_layout()
+    if image is not None and norm is not None:
+        fig.colorbar(image, ax=list(axes[0]), shrink=0.8, pad=0.02, label="occupancy (share of steps, log)")
     return save_figure(fig, path)
 
 

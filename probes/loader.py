@@ -240,17 +240,17 @@ class ProbeRun:
 
         :raises CheckpointError: none loads (the message names the newest one's problem).
         """
-        errors: list[str] = []
+        errors: list[tuple[int, str]] = []
         for step in reversed(self.steps):
             try:
                 agent = self.load(step)
             except CheckpointError as exc:
-                errors.append(str(exc))
+                errors.append((step, str(exc)))
                 continue
-            for message in errors:
-                warn(f"skipping {message}")
+            for bad, message in errors:
+                warn(f"skipping checkpoint step {bad}: {message}")
             return agent
-        raise CheckpointError(f"no usable checkpoint in {self.run_dir}: {errors[0]}")
+        raise CheckpointError(f"no usable checkpoint in {self.run_dir}: {errors[0][1]}")
 
     def iter_load(self, steps: Sequence[int], desc: str, progress: bool = True) -> Iterator[Agent]:
         """Load each of ``steps`` in turn under a progress bar; a bad checkpoint is reported and skipped.
@@ -259,22 +259,22 @@ class ProbeRun:
         """
         if not steps:
             raise ValueError(f"--checkpoints: no checkpoint of {self.run_dir} chosen")
-        pending: list[str] = []  # warnings held back until one checkpoint loads
+        pending: list[tuple[int, str]] = []  # warnings held back until one checkpoint loads
         loaded = False
         for step in tqdm(steps, desc=f"{desc} {self.name}", unit="ckpt", disable=not progress, leave=False):
             try:
                 agent = self.load(step)
             except CheckpointError as exc:
-                pending.append(str(exc))
+                pending.append((step, str(exc)))
                 if loaded:
-                    warn(f"skipping {pending.pop()}")
+                    warn("skipping checkpoint step {}: {}".format(*pending.pop()))
                 continue
-            for message in pending:
-                warn(f"skipping {message}")
+            for bad, message in pending:
+                warn(f"skipping checkpoint step {bad}: {message}")
             pending, loaded = [], True
             yield agent
         if not loaded:
-            raise CheckpointError(f"no usable checkpoint among steps {list(steps)} of {self.run_dir}: {pending[0]}")
+            raise CheckpointError(f"no usable checkpoint among steps {list(steps)} of {self.run_dir}: {pending[0][1]}")
 
     def select(self, spec: str = "all") -> list[int]:
         """Steps chosen by ``--checkpoints``: ``all``, ``last``, ``first,last``, ``every:K`` (every K-th, and the
@@ -316,6 +316,8 @@ def load_run(run_dir: str | Path) -> ProbeRun:
     """
     run_dir = Path(run_dir)
     path = run_dir / "manifest.json"
+    if not run_dir.is_dir():
+        raise ValueError(f"RUN_DIR {run_dir} {'is not a directory' if run_dir.exists() else 'does not exist'}")
     if not path.is_file():
         raise ValueError(f"RUN_DIR {run_dir} has no manifest.json (not a tolman train RUN_DIR)")
     try:

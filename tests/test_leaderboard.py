@@ -423,3 +423,39 @@ def test_goal_option_judges_runs_on_another_goal_group(tmp_path: Path, capsys: p
     assert cli_main(["leaderboard", str(out.with_name("runs.csv")), "-o", str(tmp_path / "y.csv"), "--goal",
                      "all"]) == 2
     assert "--goal" in capsys.readouterr().err and not (tmp_path / "y.csv").exists()
+
+
+def _set_trained_steps(run: Path, num_timesteps: int) -> None:
+    manifest = json.loads((run / "manifest.json").read_text())
+    (run / "manifest.json").write_text(json.dumps({**manifest, "num_timesteps": num_timesteps}))
+
+
+def test_runs_of_one_budget_that_trained_different_steps_are_not_pooled_without_a_flag(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """One budget, two trained step counts (a run resumed off the rollout grid ends a few steps late): refused in
+    one line naming --pool-trained-steps; with the flag pooled, and the Markdown header says so."""
+    board_grid(tmp_path / "runs")
+    _set_trained_steps(tmp_path / "runs" / "Tolman-CrossMaze-v0__dense__s1", 108)
+    out, md = tmp_path / "lb.csv", tmp_path / "lb.md"
+    assert cli_main(["leaderboard", str(tmp_path / "runs"), "-o", str(out), "--reps", "200"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("tolman: error: conflicting trained steps in Tolman/CrossMaze-v0") and "\n" not in err
+    assert "num_timesteps 100 (11 runs), 108 (1 runs)" in err and "--pool-trained-steps" in err
+    assert not out.exists()
+    with pytest.raises(ValueError, match="--pool-trained-steps"):
+        build_board(collect([tmp_path / "runs"])[0], reps=200)
+    assert cli_main(["leaderboard", str(tmp_path / "runs"), "-o", str(out), "--reps", "200", "--md", str(md),
+                     "--pool-trained-steps"]) == 0
+    dense = [r for r in read_csv(out) if r["schedule"] == "dense" and r["metric"] == "success_rate"]
+    assert dense[0]["n_runs"] == "4" and dense[0]["steps"] == "100"
+    note = md.read_text().split("\n## ")[0]
+    assert ("Tolman/CrossMaze-v0 {\"held_out_goal\":2} (recipe default) at steps 100 pools complete runs of 2 "
+            "trained steps (--pool-trained-steps): 100 (11 runs), 108 (1 runs).") in note
+    assert note.count("pools complete runs") == 1
+    # One trained step count per budget needs no flag, also across budgets pooled with --pool-budgets.
+    fake_run(tmp_path / "runs", "sparse", 9, [0.0, 0.3], steps=200)
+    _set_trained_steps(tmp_path / "runs" / "Tolman-CrossMaze-v0__dense__s1", 100)
+    capsys.readouterr()
+    assert cli_main(["leaderboard", str(tmp_path / "runs"), "-o", str(out), "--reps", "200", "--md", str(md),
+                     "--pool-budgets"]) == 0
+    assert "trained steps" not in md.read_text().split("\n## ")[0]

@@ -406,16 +406,19 @@ def test_cli_resume_with_other_env_kwargs_is_one_line_exit_2(tmp_path: Path, rec
     assert "episode_length=25, not episode_length=40" in err[0]
 
 
-def test_env_kwargs_compare_as_the_manifest_stores_them(tmp_path: Path) -> None:
+def test_env_kwargs_compare_as_the_manifest_stores_them() -> None:
     import numpy as np
 
-    from tolman.agents.train.resume import _check_same_env_kwargs
+    from tolman.agents.train.resume import identity_differences
 
-    old = {"env": {"kwargs": {"shaping_gamma": 0.5, "max_episode_steps": 50, "episode_length": [5, 30]}}}
+    identity = {"env_id": FAKE, "schedule": "dense", "seed": 0, "steps": 100, "recipe": "default"}
+    old = {"config": identity,
+           "env": {"kwargs": {"shaping_gamma": 0.5, "max_episode_steps": 50, "episode_length": [5, 30]}}}
     same = {"shaping_gamma": np.float32(0.5), "max_episode_steps": np.int64(50), "episode_length": (5, 30)}
-    _check_same_env_kwargs(old, same, tmp_path)  # numpy numbers and tuples are written as plain JSON
-    with pytest.raises(ValueError, match=r"max_episode_steps=50, not max_episode_steps=40"):
-        _check_same_env_kwargs(old, {**same, "max_episode_steps": 40}, tmp_path)
+    # numpy numbers and tuples are written as plain JSON
+    assert identity_differences(old, identity, env_kwargs=same) == []
+    assert identity_differences(old, identity, env_kwargs={**same, "max_episode_steps": 40}) == [
+        "env kwargs max_episode_steps=50, not max_episode_steps=40"]
 
 
 def test_git_info_counts_only_code_changes_as_dirty(tmp_path: Path) -> None:
@@ -442,3 +445,203 @@ def test_git_info_counts_only_code_changes_as_dirty(tmp_path: Path) -> None:
     (tmp_path / "agents" / "x.py").write_text("a = 2\n")
     assert git_info(sub) == {"sha": clean["sha"], "dirty": True, "dirty_paths": ["agents/x.py"]}
     assert git_info(tmp_path.parent / "no-such-dir") == {"sha": None, "dirty": None, "dirty_paths": None}
+
+
+# ------------------------------------------------------------------------------------------ run identity (issue 21)
+
+FAKE2 = "Fake/IntegrityMazeTwo-v0"
+if FAKE2 not in gym.registry:
+    gym.register(FAKE2, entry_point="tolman.testing:FakeMazeEnv")
+
+
+def file_stats(run_dir: Path) -> dict[str, tuple[int, int]]:
+    """Every file's ``(mtime_ns, size)`` but the lock file's, by relative path: names and mtimes, for "nothing
+    changed" (with :func:`snapshot` for the bytes)."""
+    return {str(p.relative_to(run_dir)): (p.stat().st_mtime_ns, p.stat().st_size) for p in sorted(run_dir.rglob("*"))
+            if p.is_file() and p.name != LOCK_NAME}
+
+
+#: Another run than ``fake_config(out, recipe, 768)``: every identity field differs, and what each message names.
+OTHER_RUN: dict[str, Any] = dict(env_id=FAKE2, schedule="dense", seed=3, steps=1000,
+                                 env_kwargs={"episode_length": 40})
+OTHER_NAMED = (f"env_id={FAKE!r}, not {FAKE2!r}", "schedule='s2d@600', not 'dense'", "seed=0, not 3",
+               "steps=768, not 1000", "env kwargs episode_length=25, not episode_length=40")
+
+
+@pytest.fixture()
+def three_run_dirs(tmp_path: Path, recipe: str) -> dict[str, Path]:
+    """A complete run, an interrupted one and a manifest-only directory, all of ``fake_config(..., 768)``."""
+    complete, incomplete, bare = tmp_path / "complete", tmp_path / "incomplete", tmp_path / "manifest-only"
+    assert train(fake_config(complete, recipe, 768)).status == "complete"
+    assert train(fake_config(incomplete, recipe, 768), callbacks=[StopAt(200)]).status == "interrupted"
+    bare.mkdir()
+    (bare / "manifest.json").write_bytes((complete / "manifest.json").read_bytes())
+    return {"complete": complete, "incomplete": incomplete, "manifest-only": bare}
+
+
+@pytest.mark.parametrize("kind", ["complete", "incomplete", "manifest-only"])
+def test_another_config_is_refused_whatever_the_run_dir_holds(kind: str, three_run_dirs: dict[str, Path],
+                                                               recipe: str) -> None:
+    """The issue's case: a complete RoomSeen s2d-c1 RUN_DIR swallowed a CrossMaze dense --steps 1k request."""
+    out = three_run_dirs[kind]
+    names, data = file_stats(out), snapshot(out)
+    for resume in (False, True):
+        for change, needles in [(OTHER_RUN, OTHER_NAMED), (dict(seed=1), ("seed=0, not 1",)),
+                                (dict(steps=769), ("steps=768, not 769",)),
+                                (dict(schedule="dense"), ("schedule='s2d@600', not 'dense'",)),
+                                (dict(env_kwargs={"episode_length": 26}),
+                                 ("env kwargs episode_length=25, not episode_length=26",)),
+                                (dict(n_envs=4), ("n_envs=2, not 4",))]:
+            with pytest.raises(ValueError) as raised:
+                train(fake_config(out, recipe, **{"steps": 768, "resume": resume, **change}))
+            message = str(raised.value)
+            assert message.startswith(f"{out} holds another run") and "nothing was changed" in message, message
+            assert all(needle in message for needle in needles), (needles, message)
+            assert "\n" not in message
+    other_recipe = Path(recipe).with_name("other.yaml")
+    other_recipe.write_text(RECIPE)
+    with pytest.raises(ValueError, match=f"recipe={recipe!r}, not {str(other_recipe)!r}"):
+        train(fake_config(out, str(other_recipe), 768, resume=True))
+    assert file_stats(out) == names and snapshot(out) == data  # no file added, renamed, rewritten or touched
+
+
+def test_cli_another_config_on_a_complete_run_is_one_line_exit_2(three_run_dirs: dict[str, Path], recipe: str,
+                                                                   capsys: pytest.CaptureFixture[str]) -> None:
+    out = three_run_dirs["complete"]
+    names, data = file_stats(out), snapshot(out)
+    other = cli_args(out, recipe, 1000)
+    other[other.index("--env") + 1] = FAKE2
+    other[other.index("--schedule") + 1] = "dense"
+    other[other.index("--env-kwargs") + 1] = '{"episode_length": 40}'
+    for extra in ([], ["--resume"]):
+        capsys.readouterr()
+        assert cli_main(["train", *other, "--seed", "3", *extra]) == 2
+        err = stderr_lines(capsys.readouterr().err)
+        assert len(err) == 1 and err[0].startswith(f"tolman: error: {out} holds another run (status 'complete'): "), err
+        assert all(needle in err[0] for needle in OTHER_NAMED), err
+        assert "already complete" not in err[0]
+    # The same run is still not re-run: exit 0, one line, nothing touched.
+    for extra in ([], ["--resume"]):
+        capsys.readouterr()
+        assert cli_main(["train", *cli_args(out, recipe, 768), *extra]) == 0
+        captured = capsys.readouterr()
+        err = [line for line in stderr_lines(captured.err) if "no held-out eval split" not in line]
+        assert err == [f"tolman: {out} is already complete at step 768; not re-running"], err
+        assert captured.out.startswith(f"complete: {out} at step 768")
+    assert file_stats(out) == names and snapshot(out) == data
+
+
+def test_a_manifest_without_checkpoints_or_eval_is_refused_not_called_complete(three_run_dirs: dict[str, Path],
+                                                                                 recipe: str) -> None:
+    out = three_run_dirs["manifest-only"]
+    names, data = file_stats(out), snapshot(out)
+    for resume in (False, True):
+        with pytest.raises(ValueError) as raised:
+            train(fake_config(out, recipe, 768, resume=resume))  # the very run the manifest names
+        message = str(raised.value)
+        assert "holds a manifest.json (status 'complete', step 768) but no checkpoints and no eval.csv" in message
+        assert "nothing was changed" in message and "already complete" not in message
+    # The same for an interrupted run whose checkpoints and eval.csv are gone.
+    incomplete = three_run_dirs["incomplete"]
+    (out / "manifest.json").write_bytes((incomplete / "manifest.json").read_bytes())
+    names, data = file_stats(out), snapshot(out)
+    with pytest.raises(ValueError, match=r"status 'interrupted', step 256\) but no checkpoints and no eval.csv"):
+        train(fake_config(out, recipe, 768, resume=True))
+    assert file_stats(out) == names and snapshot(out) == data
+    # A session that died before writing any checkpoint or evaluation lost nothing: --resume restarts it from 0.
+    died = {**manifest(incomplete), "status": "failed", "checkpoints": [], "num_timesteps": 64}
+    (out / "manifest.json").write_text(json.dumps(died))
+    with pytest.raises(ValueError, match="pass --resume"):
+        train(fake_config(out, recipe, 768))
+    result = train(fake_config(out, recipe, 768, resume=True))
+    assert result.status == "complete" and result.num_timesteps == 768
+    assert [s["start_step"] for s in manifest(out)["sessions"]][-1] == 0
+
+
+# ------------------------------------------------------------------------------------------ exact budgets (issue 21)
+
+
+def test_stops_and_resumes_anywhere_end_where_an_uninterrupted_run_does(tmp_path: Path, recipe: str) -> None:
+    """Budget 1000 in rollouts of 2 x 32 = 64 steps: 1024, uninterrupted or stopped and resumed five times.
+
+    The stops fall on a rollout's first step (2), mid-rollout (130), its last step (320), just before an evaluation
+    is due (510: the stop lands at 512 before that rollout start's evaluation, which the resume then runs) and in the
+    last rollout (1000: the budget is reached, nothing is left for the resume). A stop mid-rollout used to
+    checkpoint off the grid (at 130, say), and the resumed run ended 130 % 64 = 2 steps late.
+    """
+    base = dict(checkpoint_every=256, eval_every=512)
+    whole = train(fake_config(tmp_path / "whole", recipe, 1000, **base))
+    assert whole.status == "complete" and whole.num_timesteps == 1024
+    reference = manifest(tmp_path / "whole")
+    assert (reference["steps"], reference["config"]["steps"], reference["num_timesteps"]) == (1000, 1000, 1024)
+    assert (reference["rollout"], reference["budget_timesteps"]) == (64, 1024)
+
+    out = tmp_path / "stopped"
+    stops = []
+    for i, at in enumerate((2, 130, 320, 510, 1000)):
+        result = train(fake_config(out, recipe, 1000, resume=i > 0, **base), callbacks=[StopAt(at)])
+        assert result.status == "interrupted" and manifest(out)["status"] == "interrupted"
+        stops.append(result.num_timesteps)
+        assert list_checkpoints(out)[0][0] == result.num_timesteps  # the stop's checkpoint, on the grid
+    assert stops == [64, 192, 320, 512, 1024]  # the first rollout boundary after each stop request
+    final = train(fake_config(out, recipe, 1000, resume=True, **base))
+    m = manifest(out)
+    assert final.status == "complete" and final.num_timesteps == whole.num_timesteps == 1024
+    assert (m["steps"], m["num_timesteps"], m["budget_timesteps"]) == (1000, 1024, 1024)
+    assert [s["start_step"] for s in m["sessions"]] == [0, *stops]
+    assert all(s["start_step"] % 64 == 0 and s["end_step"] % 64 == 0 for s in m["sessions"])
+    assert all(int(c.removeprefix("step_").removesuffix(".zip")) % 64 == 0 for c in m["checkpoints"])
+    assert_intact(out, 1000, sessions=6)
+
+    def eval_steps(run_dir: Path) -> list[int]:
+        return sorted({int(line.split(",")[0]) for line in (run_dir / "eval.csv").read_text().splitlines()[1:]})
+
+    assert eval_steps(out) == eval_steps(tmp_path / "whole") == [0, 512, 1024]  # the same evaluation grid
+
+
+def test_an_off_grid_checkpoint_from_before_the_fix_warns_at_the_end(tmp_path: Path, recipe: str,
+                                                                     capsys: pytest.CaptureFixture[str]) -> None:
+    """A checkpoint written mid-rollout by an older tolman: the resumed run cannot land on the grid, and says so."""
+    from sb3_contrib import RecurrentPPO
+
+    from tolman.agents.rundir.checkpoints import save_checkpoint
+
+    out = tmp_path / "run"
+    config = dict(schedule="dense", eval_every=0)
+    assert train(fake_config(out, recipe, 512, **config), callbacks=[StopAt(200)]).status == "interrupted"
+    ckpt = find_valid_checkpoint(out, warn=False)
+    model = RecurrentPPO.load(ckpt.path, device="cpu")
+    model.num_timesteps = ckpt.step + 8  # as a stop at the next env step left it
+    save_checkpoint(model, out, {**ckpt.state})
+    capsys.readouterr()
+    result = train(fake_config(out, recipe, 512, resume=True, **config))
+    assert result.status == "complete" and result.num_timesteps == 512 + 8
+    err = capsys.readouterr().err
+    assert "ends at step 520, not at 512" in err and "off the rollout grid" in err
+
+
+def test_a_sigterm_while_the_envs_and_model_are_built_ends_the_run_interrupted(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, recipe: Path
+) -> None:
+    """The signal handlers cover the whole session: a SIGTERM before the first rollout checkpoints the untrained
+    model and marks the run ``interrupted`` (before: the default handler killed the process and the manifest
+    stayed ``running`` with no checkpoint), and ``--resume`` trains it to the uninterrupted run's end step."""
+    from tolman.agents.train import trainer
+
+    build = trainer._build_model
+
+    def build_then_sigterm(*args: Any, **kwargs: Any) -> Any:
+        model = build(*args, **kwargs)
+        os.kill(os.getpid(), signal.SIGTERM)
+        return model
+
+    monkeypatch.setattr(trainer, "_build_model", build_then_sigterm)
+    out = tmp_path / "run"
+    result = train(fake_config(out, str(recipe), 1000))
+    assert result.status == "interrupted" and result.num_timesteps == 0
+    stored = manifest(out)
+    assert stored["status"] == "interrupted" and stored["interrupted_by"] == "SIGTERM"
+    assert [step for step, _ in list_checkpoints(out)] == [0]
+    monkeypatch.setattr(trainer, "_build_model", build)
+    resumed = train(fake_config(out, str(recipe), 1000, resume=True))
+    assert resumed.status == "complete" and resumed.num_timesteps == 1024

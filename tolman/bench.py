@@ -11,7 +11,7 @@ import importlib
 import math
 import time
 from collections import deque
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -20,8 +20,8 @@ import numpy as np
 from tqdm import tqdm
 
 from tolman.atomic import write_csv_atomic
-from tolman.registry import check_ids, env_ids, get_spec
-from tolman.validation import positive_int
+from tolman.registry import check_ids, env_accepts, env_ids, get_spec
+from tolman.validation import non_negative_seed, output_file, positive_int
 
 #: Other benches, as (module, function taking the ``bench`` subparsers): they live next to what they measure.
 BENCHES: tuple[tuple[str, str], ...] = (
@@ -118,6 +118,7 @@ def _report(rows: Sequence[object], csv_path: Path) -> int:
 def _run_envs(args: argparse.Namespace) -> int:
     ids = check_ids(args.ids) if args.ids else env_ids()
     steps = positive_int("--steps", args.steps)
+    non_negative_seed("--seed", args.seed)
     sizes = [parse_size(s) for s in args.obs] if args.obs else [None]
     jobs = [(i, s) for i in ids for s in sizes]
     rows = [measure_env_speed(i, steps, s, args.seed) for i, s in tqdm(jobs, desc="bench envs", unit="env")]
@@ -247,6 +248,7 @@ def measure_horizon(env_id: str, episodes: int, seed: int = 0,
 def _run_horizon(args: argparse.Namespace) -> int:
     ids = check_ids(args.ids) if args.ids else env_ids()
     episodes = positive_int("--episodes", args.episodes)
+    non_negative_seed("--seed", args.seed)
     limits = [positive_int("--limits", limit) for limit in args.limits]
     rows = [r for i in ids for r in measure_horizon(i, episodes, args.seed, limits)]
     return _report(rows, args.csv)
@@ -306,13 +308,41 @@ def has_regions(env_id: str) -> bool:
 def _run_culling(args: argparse.Namespace) -> int:
     sizes = [parse_size(s) for s in args.obs] if args.obs else [None]
     repeats = positive_int("--repeats", args.repeats)
-    ids = check_ids(args.ids) if args.ids else [i for i in env_ids() if has_regions(i)]
+    if args.ids:
+        ids = check_ids(args.ids)
+        unculled = [i for i in ids if not env_accepts(i, "occlusion_culling")]
+        if unculled:
+            raise ValueError(f"--ids: {', '.join(unculled)} cannot be culled (no occlusion_culling kwarg); ids that "
+                             f"can: {', '.join(i for i in env_ids() if env_accepts(i, 'occlusion_culling'))}")
+    else:
+        ids = [i for i in env_ids() if env_accepts(i, "occlusion_culling") and has_regions(i)]
     jobs = [(i, s) for i in ids for s in sizes]
     rows = [measure_culling(i, s, repeats) for i, s in tqdm(jobs, desc="bench culling", unit="size")]
     return _report(rows, args.csv)
 
 
 # ------------------------------------------------------------------------------------------- parser
+#: Where every bench writes its CSV unless ``--csv`` says otherwise: under ``runs/`` (ignored by git), so that a
+#: bench run inside a clone never overwrites the measured tables kept in ``results/``.
+DEFAULT_CSV_DIR = Path("runs/bench")
+CSV_HELP = "the CSV to write (default: runs/bench/bench_<name>.csv; the tables in results/ are only written when " \
+           "named here)"
+
+
+def default_csv(name: str) -> Path:
+    """The default ``--csv`` of ``tolman bench NAME``."""
+    return DEFAULT_CSV_DIR / f"bench_{name}.csv"
+
+
+def _check_csv_first(func: Callable[[argparse.Namespace], int]) -> Callable[[argparse.Namespace], int]:
+    """``func`` with its ``--csv`` checked before the bench runs (a directory used to fail after minutes)."""
+    def run(args: argparse.Namespace) -> int:
+        output_file("--csv", args.csv, create_parents=True)
+        return func(args)
+
+    return run
+
+
 def add_bench_parser(subparsers: argparse._SubParsersAction) -> None:
     bench = subparsers.add_parser("bench", help="speed and horizon benchmarks (tables + CSV)")
     sub = bench.add_subparsers(dest="bench", required=True)
@@ -324,7 +354,7 @@ def add_bench_parser(subparsers: argparse._SubParsersAction) -> None:
     envs.add_argument("--obs", nargs="+", metavar="WxH", help="observation sizes, e.g. 42x42 114x64 "
                       "(default: each env's own)")
     envs.add_argument("--seed", type=int, default=0)
-    envs.add_argument("--csv", type=Path, default=Path("results/bench_envs.csv"))
+    envs.add_argument("--csv", type=Path, default=default_csv("envs"), help=CSV_HELP)
     envs.set_defaults(func=_run_envs)
 
     horizon = sub.add_parser("horizon", help="shortest path vs random-policy success within episode limits")
@@ -335,7 +365,7 @@ def add_bench_parser(subparsers: argparse._SubParsersAction) -> None:
                          help="episode limits to report, each env's up to its registered limit, which is always "
                               "reported (default: 500 2000 5000 20000)")
     horizon.add_argument("--seed", type=int, default=0)
-    horizon.add_argument("--csv", type=Path, default=Path("results/bench_horizon.csv"))
+    horizon.add_argument("--csv", type=Path, default=default_csv("horizon"), help=CSV_HELP)
     horizon.set_defaults(func=_run_horizon)
 
     culling = sub.add_parser("culling", help="frames/s with and without curtain occlusion culling")
@@ -343,8 +373,10 @@ def add_bench_parser(subparsers: argparse._SubParsersAction) -> None:
                          help="env ids (default: every registered id whose layout has curtain regions)")
     culling.add_argument("--obs", nargs="+", metavar="WxH", help="observation sizes (default 114x64)")
     culling.add_argument("--repeats", type=int, default=3, help="passes over all poses (default 3)")
-    culling.add_argument("--csv", type=Path, default=Path("results/bench_culling.csv"))
+    culling.add_argument("--csv", type=Path, default=default_csv("culling"), help=CSV_HELP)
     culling.set_defaults(func=_run_culling)
 
     for module, func in BENCHES:
         getattr(importlib.import_module(module), func)(sub)
+    for parser in sub.choices.values():  # every bench, those of other modules too
+        parser.set_defaults(func=_check_csv_first(parser.get_default("func")))

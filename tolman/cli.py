@@ -15,6 +15,7 @@ SUBCOMMANDS: tuple[tuple[str, str], ...] = (
     ("tolman.bench", "add_bench_parser"),
     ("tolman.gallery", "add_gallery_parser"),
     ("tolman.agents.train.cli", "add_train_parser"),
+    ("tolman.agents.evaluate.cli", "add_evaluate_parser"),
     ("tolman.agents.leaderboard.curves", "add_curves_parser"),
     ("tolman.probes.cli", "add_probe_parser"),
     ("tolman.agents.sweep.cli", "add_sweep_parser"),

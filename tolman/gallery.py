@@ -17,6 +17,7 @@ from tqdm import tqdm
 from tolman.atomic import write_bytes_atomic, write_text_atomic
 from tolman.registry import check_ids, env_constructor, env_ids, get_spec, specs
 from tolman.spec import MazeSpec
+from tolman.validation import non_negative_seed, output_dir
 
 #: The sections every env docstring must have, in order (Gymnasium's documentation layout).
 DOC_SECTIONS = ("Description", "Action Space", "Observation Space", "Rewards", "Starting State", "Episode End",
@@ -102,6 +103,10 @@ def env_docs_markdown(ids: Sequence[str] | None = None) -> str:
 
 def _run(args: argparse.Namespace) -> int:
     ids = check_ids(args.ids) if args.ids else env_ids()
+    non_negative_seed("--seed", args.seed)
+    output_dir("--out", args.out)
+    if (args.out.parent / "envs.md").is_dir():
+        raise ValueError(f"--out: {args.out.parent / 'envs.md'} (written beside --out) is a directory")
     for env_id in tqdm(ids, desc="gallery", unit="maze"):
         frame, top = gallery_images(env_id, args.seed)
         path = write_png(args.out / f"{slug(env_id)}.png", side_by_side(frame, top))

@@ -325,9 +325,13 @@ class TolmanEnv(gym.Env):
             return None
         return self._image(self.obs_width * self.render_scale, self.obs_height * self.render_scale, False)
 
-    def top_down(self, pixels_per_cell: int = 16, trajectory: np.ndarray | None = None) -> np.ndarray:
-        """Overhead RGB map with zones, goal, objects and the agent; see :class:`TopDownMap` for the
-        world-to-pixel transform that probes use to draw trajectories."""
+    def top_down(self, pixels_per_cell: int = 16, trajectory: Any = None) -> np.ndarray:
+        """Overhead RGB map with zones, goal, objects and the agent; ``trajectory``: (N, 2) world (x, y) positions
+        (an array or a list of pairs) drawn as a path. See :class:`TopDownMap` for the world-to-pixel transform that
+        probes use to draw trajectories.
+
+        Gymnasium's wrappers do not forward methods: on what ``gym.make`` returns, call
+        ``env.get_wrapper_attr("top_down")(...)`` or ``env.unwrapped.top_down(...)``."""
         ep = self._episode
         return self.top_down_map.draw(
             pixels_per_cell,

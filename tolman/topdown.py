@@ -83,6 +83,10 @@ class TopDownMap:
                 cv2.circle(img, px(x, y), max(1, round(r * k)), (120, 100, 160), -1, cv2.LINE_AA)
         for x, y, color in markers or []:
             cv2.circle(img, px(x, y), max(2, pixels_per_cell // 4), color, -1, cv2.LINE_AA)
+        if trajectory is not None:  # any (N, 2) sequence of world (x, y): an array, a list of pairs
+            trajectory = np.asarray(trajectory, dtype=float)
+            if trajectory.ndim != 2 or trajectory.shape[1] != 2:
+                raise ValueError(f"trajectory must be (N, 2) world (x, y) positions, got shape {trajectory.shape}")
         if trajectory is not None and len(trajectory) > 1:
             cols, rows = self.to_pixel(trajectory[:, 0], trajectory[:, 1], pixels_per_cell)
             pts = np.stack([cols, rows], axis=1).round().astype(np.int32)

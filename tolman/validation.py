@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+import os
+import subprocess
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-__all__ = ["positive_int"]
+__all__ = ["git_tracked", "non_negative_seed", "output_dir", "output_file", "positive_int"]
 
 
 def positive_int(name: str, value: Any, *, allow_zero: bool = False, maximum: int | None = None) -> int:
@@ -21,3 +24,65 @@ def positive_int(name: str, value: Any, *, allow_zero: bool = False, maximum: in
     if maximum is not None and value > maximum:
         raise ValueError(f"{name} must be at most {maximum}, got {value!r}")
     return int(value)
+
+
+def non_negative_seed(name: str, value: Any) -> int:
+    """``value`` as a seed: an int >= 0 (numpy's and Gymnasium's seeding refuse negatives).
+
+    :raises ValueError: naming ``name``.
+    """
+    if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 0:
+        raise ValueError(f"{name} must be a non-negative int, got {value!r}")
+    return int(value)
+
+
+def _first_existing_parent(path: Path) -> Path:
+    parent = path.parent
+    while not parent.exists() and parent != parent.parent:
+        parent = parent.parent
+    return parent
+
+
+def output_file(flag: str, path: str | os.PathLike[str], *, create_parents: bool = False) -> Path:
+    """``path`` as the file a command will write, checked before any work: not a directory, and its parent a
+    directory (with ``create_parents``, the nearest existing ancestor, as the command makes the rest).
+
+    :raises ValueError: ``"--out: /x/y is a directory; give a file path"``, ``"--out: parent /x/f is not a
+        directory"``.
+    """
+    path = Path(path)
+    if path.is_dir():
+        raise ValueError(f"{flag}: {path} is a directory; give a file path")
+    parent = _first_existing_parent(path) if create_parents else path.parent
+    if not parent.is_dir():
+        what = "does not exist" if not parent.exists() else "is not a directory"
+        raise ValueError(f"{flag}: parent {parent} {what}")
+    return path
+
+
+def output_dir(flag: str, path: str | os.PathLike[str]) -> Path:
+    """``path`` as the directory a command will write into (made, with its parents, when absent), checked before
+    any work: not a file, and no existing ancestor a file.
+
+    :raises ValueError: ``"--out: /x/f is a file; give a directory"``, ``"--out: parent /x/f is not a directory"``.
+    """
+    path = Path(path)
+    if path.exists() and not path.is_dir():
+        raise ValueError(f"{flag}: {path} is a file; give a directory")
+    parent = _first_existing_parent(path)
+    if not path.exists() and not parent.is_dir():
+        raise ValueError(f"{flag}: parent {parent} is not a directory")
+    return path
+
+
+def git_tracked(path: str | os.PathLike[str]) -> bool:
+    """Whether ``path`` is a file tracked by the git work tree it lies in (False outside one, or without git)."""
+    path = Path(path).resolve()
+    if not path.parent.is_dir():
+        return False
+    try:
+        out = subprocess.run(["git", "ls-files", "--error-unmatch", "--", path.name], cwd=path.parent,
+                             capture_output=True, timeout=10)
+    except (OSError, subprocess.SubprocessError):
+        return False
+    return out.returncode == 0

@@ -10,16 +10,40 @@ from __future__ import annotations
 import math
 import os
 import pkgutil
+import sys
 import warnings
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
+from typing import Any
 
 import numpy as np
-import pybullet as pb
-from pybullet_utils import bullet_client
 
 from tolman.geometry import MeshData
+
+
+def _import_pybullet() -> tuple[Any, Any]:
+    """``pybullet`` and ``pybullet_utils.bullet_client``, imported with fd 2 silenced: the C module prints
+    "pybullet build time: ..." there at import, which every ``tolman`` command then showed."""
+    sys.stderr.flush()
+    try:
+        saved = os.dup(2)
+    except OSError:  # no real stderr: nothing to silence
+        saved = None
+    try:
+        if saved is not None:
+            with open(os.devnull, "w") as devnull:
+                os.dup2(devnull.fileno(), 2)
+        import pybullet
+        from pybullet_utils import bullet_client as client
+    finally:
+        if saved is not None:
+            os.dup2(saved, 2)
+            os.close(saved)
+    return pybullet, client
+
+
+pb, bullet_client = _import_pybullet()
 
 RENDERERS = ("tiny", "egl")
 #: Where bodies start before an episode places them.

@@ -29,6 +29,7 @@ from pathlib import Path
 from typing import Any
 
 from tolman.agents.rundir.files import atomic_write_csv
+from tolman.bench import CSV_HELP, default_csv
 from tolman.schedules import parse_steps
 from tolman.validation import positive_int
 
@@ -93,7 +94,7 @@ def add_bench_train_parser(bench_subparsers: Any) -> argparse.ArgumentParser:
     parser.add_argument("--variants", default="",
                         help="comma-separated variants of the first recipe, each its own row: threads:N|all|auto, "
                              "chunks:LENGTH:COUNT, envs:COUNT, rollout, rnd, joined with + (default: none)")
-    parser.add_argument("--csv", type=Path, default=Path("results/bench_train.csv"))
+    parser.add_argument("--csv", type=Path, default=default_csv("train"), help=CSV_HELP)
     parser.set_defaults(func=_run_train_bench)
     return parser
 
@@ -130,7 +131,7 @@ def add_bench_sweep_parser(subparsers: Any) -> None:
     parser.add_argument("--recipe", default="default")
     parser.add_argument("--workers", type=int, nargs="+", default=[1, 2], help="worker counts (default: 1 2)")
     parser.add_argument("--executors", nargs="+", choices=("local", "ray"), default=["local", "ray"])
-    parser.add_argument("--csv", type=Path, default=Path("results/bench_sweep.csv"))
+    parser.add_argument("--csv", type=Path, default=default_csv("sweep"), help=CSV_HELP)
     parser.set_defaults(func=_run_sweep_bench)
 
 
@@ -147,5 +148,5 @@ def add_bench_leaderboard_parser(subparsers: Any) -> None:
     parser = subparsers.add_parser("leaderboard", help="time tolman leaderboard over synthetic RUN_DIRs")
     parser.add_argument("--runs", type=int, default=500, help="synthetic RUN_DIRs (default 500)")
     parser.add_argument("--no-plots", action="store_true", help="leave out the plots")
-    parser.add_argument("--csv", type=Path, default=Path("results/bench_leaderboard.csv"))
+    parser.add_argument("--csv", type=Path, default=default_csv("leaderboard"), help=CSV_HELP)
     parser.set_defaults(func=_run_leaderboard_bench)

@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import argparse
 import csv
+import sys
+import tempfile
 from collections import Counter, defaultdict
 from pathlib import Path
 from typing import Any
@@ -20,6 +22,33 @@ def _read_table(path: Path) -> list[dict[str, str]]:
         raise ValueError(f"cannot read {path}: {exc.strerror or exc}") from None
 
 
+def _check_outputs(args: argparse.Namespace, *, from_table: bool) -> Path:
+    """Every path the command writes, checked before any work: ``-o`` and the CSVs beside it, ``--runs-csv`` and
+    the curves.csv beside it (unless a runs.csv is the source), ``--md`` and the ``--plots`` folder."""
+    from tolman.validation import output_dir, output_file
+
+    out = output_file("-o", args.output, create_parents=True)
+    for sibling in ("improvement.csv", "paper.csv"):
+        output_file("-o", out.with_name(sibling), create_parents=True)
+    if not from_table:
+        runs_csv = output_file("--runs-csv" if args.runs_csv else "-o", args.runs_csv or out.with_name("runs.csv"),
+                               create_parents=True)
+        output_file("--runs-csv" if args.runs_csv else "-o", runs_csv.with_name("curves.csv"), create_parents=True)
+    if args.md:
+        output_file("--md", args.md, create_parents=True)
+    if args.plots:
+        output_dir("--plots", args.plots)
+    return out
+
+
+def _warn_without_eval(run_rows: list[dict[str, Any]]) -> None:
+    """A complete run without eval.csv has no scores: its cells would be empty without a word."""
+    for row in run_rows:
+        if row.get("status") == "complete" and row.get("run_dir") and not (Path(row["run_dir"]) / "eval.csv").is_file():
+            print(f"tolman: warning: run {row.get('run') or row['run_dir']} ({row['run_dir']}) is complete but has no "
+                  "eval.csv; it has no scores in the leaderboard", file=sys.stderr)
+
+
 def run_leaderboard(args: argparse.Namespace) -> int:
     """Raw tables first (unless the source is a runs.csv), then the aggregates from runs.csv's rows alone."""
     from tolman.agents.leaderboard.paper_table import COMPARISON_COLUMNS, comparison
@@ -33,11 +62,11 @@ def run_leaderboard(args: argparse.Namespace) -> int:
         collect,
     )
     from tolman.agents.rundir.files import atomic_write_csv
-    from tolman.atomic import write_text_atomic
+    from tolman.atomic import write_bytes_atomic, write_text_atomic
 
     sources = [Path(s) for s in args.sources]
     tables = [s for s in sources if s.suffix == ".csv"]
-    out = Path(args.output)
+    out = _check_outputs(args, from_table=bool(tables))
     reps = DEFAULT_REPS if args.reps is None else args.reps
     if reps < 100:
         raise ValueError(f"--reps must be at least 100 bootstrap replications, got {reps}")
@@ -52,16 +81,25 @@ def run_leaderboard(args: argparse.Namespace) -> int:
         curves_csv = runs_csv.with_name("curves.csv")
     else:
         run_rows, curve_rows = collect(sources, args.goal)
+        _warn_without_eval(run_rows)
         runs_csv = args.runs_csv or out.with_name("runs.csv")
         curves_csv = runs_csv.with_name("curves.csv")
-        atomic_write_csv(runs_csv, run_rows, RUN_COLUMNS)
-        atomic_write_csv(curves_csv, curve_rows, CURVE_COLUMNS)
-    runs = _read_table(runs_csv)  # the aggregates see exactly what runs.csv holds, whatever the source
+        # Staged, and put in place only once the aggregates worked: a failing leaderboard writes nothing.
+        staging = tempfile.TemporaryDirectory(prefix="tolman-leaderboard-")
+        staged = {runs_csv: Path(staging.name) / "runs.csv", curves_csv: Path(staging.name) / "curves.csv"}
+        atomic_write_csv(staged[runs_csv], run_rows, RUN_COLUMNS)
+        atomic_write_csv(staged[curves_csv], curve_rows, CURVE_COLUMNS)
+    # the aggregates see exactly what runs.csv holds, whatever the source
+    runs = _read_table(staged[runs_csv] if not tables else runs_csv)
     if not runs:
         raise ValueError(f"{runs_csv} has no runs")
-    board = build_board(runs, pool_budgets=args.pool_budgets, pool_versions=args.pool_versions, reps=reps,
-                        seed=args.seed)
+    board = build_board(runs, pool_budgets=args.pool_budgets, pool_versions=args.pool_versions,
+                        pool_trained_steps=args.pool_trained_steps, reps=reps, seed=args.seed)
     poi_csv = out.with_name("improvement.csv")
+    if not tables:
+        for final, temp in staged.items():
+            write_bytes_atomic(final, temp.read_bytes())
+        staging.cleanup()
     atomic_write_csv(out, board.rows, BOARD_COLUMNS)
     atomic_write_csv(poi_csv, board.poi, POI_COLUMNS)
     paper_csv = out.with_name("paper.csv")  # written even when empty, so an older comparison never lingers
@@ -71,6 +109,7 @@ def run_leaderboard(args: argparse.Namespace) -> int:
             (f"; {left_out} incomplete runs left out (counted in n_incomplete)" if left_out else "") + ".")
     note += _pooled_note(runs, "code_version", "code versions", "--pool-versions")
     note += _pooled_note(runs, "steps", "budgets", "--pool-budgets")
+    note += _pooled_note(runs, "num_timesteps", "trained steps", "--pool-trained-steps", within="steps")
     from tolman.agents.leaderboard.report import markdown, plot_curves, plot_profiles
 
     text = markdown(board.rows, board.poi, note)
@@ -90,16 +129,18 @@ def run_leaderboard(args: argparse.Namespace) -> int:
     return 0
 
 
-def _pooled_note(runs: list[dict[str, str]], column: str, what: str, flag: str) -> str:
-    """A sentence per env variant whose complete runs a pooling flag let through (several code versions or
-    budgets), so a reader of the Markdown sees what was pooled."""
-    groups: dict[tuple[str, str, str], Counter[str]] = defaultdict(Counter)
+def _pooled_note(runs: list[dict[str, str]], column: str, what: str, flag: str, within: str | None = None) -> str:
+    """A sentence per env variant whose complete runs a pooling flag let through (several code versions, budgets
+    or trained steps), so a reader of the Markdown sees what was pooled. ``within``: a column the flag's check is
+    made within (trained steps are compared per budget), named in the sentence."""
+    groups: dict[tuple[str, str, str, str], Counter[str]] = defaultdict(Counter)
     for row in runs:
         if row.get("status") == "complete":
-            groups[(row["env"], row["kwargs"], row["recipe"])][row[column]] += 1
-    return "".join(f" {env} {kwargs} (recipe {recipe}) pools complete runs of {len(counts)} {what} ({flag}): "
+            part = f" at {within} {row.get(within, '')}" if within else ""
+            groups[(row["env"], row["kwargs"], row["recipe"], part)][row.get(column) or ""] += 1
+    return "".join(f" {env} {kwargs} (recipe {recipe}){part} pools complete runs of {len(counts)} {what} ({flag}): "
                    + ", ".join(f"{value or '?'} ({n} runs)" for value, n in sorted(counts.items())) + "."
-                   for (env, kwargs, recipe), counts in sorted(groups.items()) if len(counts) > 1)
+                   for (env, kwargs, recipe, part), counts in sorted(groups.items()) if len(counts) > 1)
 
 
 def add_leaderboard_parser(subparsers: Any) -> argparse.ArgumentParser:
@@ -107,7 +148,7 @@ def add_leaderboard_parser(subparsers: Any) -> argparse.ArgumentParser:
     parser = subparsers.add_parser(
         "leaderboard", help="runs.csv, then IQM + 95%% bootstrap CIs per env x schedule (rliable)",
         description="Collect RUN_DIRs into runs.csv (one row per run) and curves.csv, then aggregate runs.csv alone "
-                    "into a long-format leaderboard (IQM, mean, 95%% stratified-bootstrap CI per env, split, "
+                    "into a long-format leaderboard (IQM, mean, 95% stratified-bootstrap CI per env, split, "
                     "schedule and metric), the probability of improvement of each S2D variant over each other "
                     "schedule (improvement.csv next to OUTPUT), a Markdown table and plots. Sections the paper's "
                     "table has a row for (the cross maze on all goals, the playroom) also get the paper's figures "
@@ -127,6 +168,8 @@ def add_leaderboard_parser(subparsers: Any) -> argparse.ArgumentParser:
                              "evaluates all three goals)")
     parser.add_argument("--pool-budgets", action="store_true", help="pool runs of different budgets (steps)")
     parser.add_argument("--pool-versions", action="store_true", help="pool runs of different code versions")
+    parser.add_argument("--pool-trained-steps", action="store_true",
+                        help="pool runs of one budget that trained different steps (num_timesteps)")
     parser.add_argument("--reps", type=int, help="bootstrap replications (default: 2000)")
     parser.add_argument("--seed", type=int, default=0, help="bootstrap seed (default: 0)")
     parser.set_defaults(func=run_leaderboard)

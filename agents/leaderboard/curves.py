@@ -120,9 +120,21 @@ def load_run(run_dir: Path, group_by: str = "recipe", goal: str = "all",
     manifest_path = run_dir / "manifest.json"
     if not manifest_path.is_file():
         raise ValueError(f"run_dirs: {run_dir} has no manifest.json (not a tolman train RUN_DIR)")
-    manifest = json.loads(manifest_path.read_text())
+    try:
+        manifest = json.loads(manifest_path.read_text())
+        if not isinstance(manifest, dict):
+            raise ValueError(f"it holds a JSON {type(manifest).__name__}, not an object")
+        env_id, seed = str(manifest["env"]["id"]), int(manifest["seed"])
+        label = GROUP_KEYS[group_by](manifest)
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        reason = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise ValueError(f"run_dirs: cannot read {manifest_path} ({type(exc).__name__}: {reason})") from None
     progress = read_csv(run_dir / "progress.csv")
-    evals = [r for r in read_csv(run_dir / "eval.csv") if r.get("goal") == goal]
+    all_evals = read_csv(run_dir / "eval.csv")
+    evals = [r for r in all_evals if r.get("goal") == goal]
+    if all_evals and not evals:  # as `tolman leaderboard --goal` refuses it: not a silently missing eval panel
+        groups = ", ".join(dict.fromkeys(str(r.get("goal")) for r in all_evals))
+        raise ValueError(f"--goal: {run_dir / 'eval.csv'} has no goal group {goal!r}; it has {groups}")
     curves: dict[tuple[str, str], tuple[np.ndarray, np.ndarray]] = {}
     for name in metrics:
         metric = METRICS[name]
@@ -130,8 +142,7 @@ def load_run(run_dir: Path, group_by: str = "recipe", goal: str = "all",
             curves[(name, "train")] = _floats(progress, "time/total_timesteps", metric.train_column)
         if metric.eval_column is not None:
             curves[(name, "eval")] = _floats(evals, "step", metric.eval_column)  # empty for an eval.csv without it
-    return RunCurves(run_dir, GROUP_KEYS[group_by](manifest), str(manifest["env"]["id"]), int(manifest["seed"]),
-                     curves, metrics)
+    return RunCurves(run_dir, label, env_id, seed, curves, metrics)
 
 
 def _groups(runs: Sequence[RunCurves]) -> dict[str, list[RunCurves]]:
@@ -266,6 +277,11 @@ def _reference(text: str, metrics: Sequence[str]) -> tuple[str, str | None, str,
 
 
 def _run(args: argparse.Namespace) -> int:
+    from tolman.validation import output_file
+
+    output_file("--out", args.out, create_parents=True)
+    csv_path = output_file("--csv" if args.csv else "--out", args.csv or args.out.with_suffix(".csv"),
+                           create_parents=True)
     metrics = _check_metrics(args.metric or ["success_rate"])
     references = [_reference(text, metrics) for text in args.reference]
     runs = [load_run(d, args.group_by, args.goal, metrics) for d in args.run_dirs]
@@ -273,7 +289,6 @@ def _run(args: argparse.Namespace) -> int:
     if empty:
         raise ValueError(f"run_dirs: no {', '.join(metrics)} rows in progress.csv or eval.csv of {', '.join(empty)}")
     plot_curves(runs, args.out, args.title, args.goal, references)
-    csv_path = args.csv or args.out.with_suffix(".csv")
     rows = write_summary_csv(runs, csv_path)
     panels = _panels(runs)
     names = [f"{metric} ({source})" for metric, source in panels]

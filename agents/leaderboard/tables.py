@@ -11,8 +11,10 @@
 * ``improvement.csv``: the probability that a run of each S2D variant beats a run of each other schedule (for
   episode lengths: is shorter), with its CI (:data:`POI_COLUMNS`).
 
-Pooling is refused, not guessed: complete runs of one env, kwargs and recipe at different budgets, or from
-different code versions, are an error unless ``pool_budgets`` / ``pool_versions`` say otherwise.
+Pooling is refused, not guessed: complete runs of one env, kwargs and recipe at different budgets, from different
+code versions, or of one budget that trained different numbers of steps (``num_timesteps``: a run resumed from a
+checkpoint off the rollout grid), are an error unless ``pool_budgets`` / ``pool_versions`` / ``pool_trained_steps``
+say otherwise.
 """
 
 from __future__ import annotations
@@ -230,7 +232,8 @@ class Board:
     incomplete: dict[str, int]
 
 
-def _check_pooling(complete: Sequence[Mapping[str, Any]], pool_budgets: bool, pool_versions: bool) -> None:
+def _check_pooling(complete: Sequence[Mapping[str, Any]], pool_budgets: bool, pool_versions: bool,
+                   pool_trained_steps: bool = False) -> None:
     groups: dict[tuple[str, str, str], list[Mapping[str, Any]]] = defaultdict(list)
     for row in complete:
         groups[(str(row["env"]), str(row["kwargs"]), str(row["recipe"]))].append(row)
@@ -245,6 +248,22 @@ def _check_pooling(complete: Sequence[Mapping[str, Any]], pool_budgets: bool, po
                 listed = ", ".join(f"{v} ({n} runs)" for v, n in sorted(counts.items()))
                 raise ValueError(f"conflicting {what} in {where}: {column} {listed}; pass {flag} to pool them, "
                                  "or give the directories of one")
+        if not pool_trained_steps:
+            _check_trained_steps(rows, where)
+
+
+def _check_trained_steps(rows: Sequence[Mapping[str, Any]], where: str) -> None:
+    """Runs asked for one budget must have trained one number of steps (``num_timesteps``): the trainer ends every
+    run at the first rollout boundary >= ``steps``, so a difference is a run resumed off the rollout grid (before
+    the trainer kept checkpoints on it) or another ``n_envs``. Different budgets are ``--pool-budgets``'s matter."""
+    by_budget: dict[str, dict[str, int]] = defaultdict(lambda: defaultdict(int))
+    for row in rows:
+        by_budget[str(row["steps"])][str(row.get("num_timesteps") or "")] += 1
+    for steps, counts in sorted(by_budget.items()):
+        if len(counts) > 1:
+            listed = ", ".join(f"{v or '?'} ({n} runs)" for v, n in sorted(counts.items()))
+            raise ValueError(f"conflicting trained steps in {where}: steps {steps} trained num_timesteps {listed}; "
+                             "pass --pool-trained-steps to pool them, or give the directories of one")
 
 
 def _value(row: Mapping[str, Any], metric: str) -> float | None:
@@ -252,7 +271,7 @@ def _value(row: Mapping[str, Any], metric: str) -> float | None:
 
 
 def build_board(runs: Iterable[Mapping[str, Any]], *, pool_budgets: bool = False, pool_versions: bool = False,
-                reps: int = DEFAULT_REPS, seed: int = 0) -> Board:
+                pool_trained_steps: bool = False, reps: int = DEFAULT_REPS, seed: int = 0) -> Board:
     """Aggregate ``runs.csv`` rows (complete runs only; the others are counted per cell).
 
     :raises ValueError: no complete run, or pooling :func:`_check_pooling` refuses.
@@ -265,7 +284,7 @@ def build_board(runs: Iterable[Mapping[str, Any]], *, pool_budgets: bool = False
             statuses[str(r.get("status"))] += 1
         listed = ", ".join(f"{n} {s}" for s, n in sorted(statuses.items()))
         raise ValueError(f"no complete runs among the {len(runs)} found ({listed})")
-    _check_pooling(complete, pool_budgets, pool_versions)
+    _check_pooling(complete, pool_budgets, pool_versions, pool_trained_steps)
     incomplete: dict[tuple[str, str, str, str], int] = defaultdict(int)
     for r in runs:
         if r.get("status") != "complete":

@@ -71,9 +71,10 @@ def _print_plan(trials: list[Trial], out: Path, preset: Preset | None, dry_run: 
     left = sum(p.trial.steps - p.step for p in planned if p.state in ("resume", "new"))
     head = f"preset {preset.name}: " if preset else ""
     to_probe = f"{counts['probe']} to probe, " if counts["probe"] else ""
-    print(f"{head}{len(planned)} trials in {out}: {counts['complete']} complete, {to_probe}{counts['resume']} to "
-          f"resume, {counts['new']} new; {left:,} env steps to go")
-    if preset is not None and preset.wall_time:
+    trials_word = "trial" if len(planned) == 1 else "trials"
+    print(f"{head}{len(planned)} {trials_word} in {out}: {counts['complete']} complete, {to_probe}{counts['resume']} "
+          f"to resume, {counts['new']} new; {left:,} env steps to go")
+    if preset is not None and preset.wall_time and trials == expand(preset.groups):  # not for a grid cut down
         print(f"expected wall time of the whole preset: {preset.wall_time}")
     if dry_run:
         for p in planned:
@@ -84,14 +85,22 @@ def _print_plan(trials: list[Trial], out: Path, preset: Preset | None, dry_run: 
 
 def run_sweep_command(args: argparse.Namespace) -> int:
     """``tolman sweep``; bad input raises ``ValueError`` (exit 2); failed trials exit 1, a stop 130/143."""
+    from tolman.validation import output_dir
+
+    out = output_dir("--out", args.out)
+    if args.export is not None:
+        output_dir("--export", args.export)
     trials, preset, resolved = build_trials(args)
-    out = Path(args.out)
-    if args.dry_run:
+    cpus = args.cpus_per_trial if args.cpus_per_trial is not None else (preset.cpus_per_trial if preset else 1)
+    if args.dry_run:  # checks everything a real run would, the executor's resources too, and starts nothing
+        if args.executor == "local":
+            make_executor(args.executor, out, cpus, args.workers, args.address).close()
+        else:
+            positive_int("--cpus-per-trial", cpus)
+            if args.workers is not None:
+                positive_int("--workers", args.workers)
         _print_plan(trials, out, preset, dry_run=True)
         return 0
-    if args.export is not None and args.export.exists() and not args.export.is_dir():
-        raise ValueError(f"--export {args.export} is an existing file, not a folder")
-    cpus = args.cpus_per_trial if args.cpus_per_trial is not None else (preset.cpus_per_trial if preset else 1)
     executor = make_executor(args.executor, out, cpus, args.workers, args.address)
     try:
         _print_plan(trials, out, preset, dry_run=False)

@@ -473,4 +473,31 @@ def validate(trials: Sequence[Trial]) -> dict[str, Schedule]:
         except ValueError as exc:
             raise ValueError(f"trial {trial.name}: {exc}") from None
         resolved[trial.name] = parsed[key]
+    _check_env_kwargs(trials, bare, resolved)
     return resolved
+
+
+def _check_env_kwargs(trials: Sequence[Trial], bare: Mapping[str, str], resolved: Mapping[str, Schedule]) -> None:
+    """Build each distinct env of ``trials`` (id, recipe and kwargs) once in this process, as ``tolman train`` does
+    before its first file: a kwarg the env refuses fails here, not in every trial's worker.
+
+    :raises ValueError: the env's own error (an unknown key: gym.make's TypeError), naming ``--env-kwargs`` and
+        the trial.
+    """
+    from tolman.agents.train.envs import learner_env_kwargs
+    from tolman.agents.train.recipes import load_recipe
+    from tolman.agents.train.trainer import check_env_builds
+
+    seen: set[tuple[str, str, str]] = set()
+    for trial in trials:
+        env, kwargs = bare[trial.env_id], trial.all_env_kwargs
+        key = (env, trial.recipe, json.dumps(kwargs, sort_keys=True, default=str))
+        if key in seen:
+            continue
+        seen.add(key)
+        recipe = load_recipe(trial.recipe, env)
+        final = learner_env_kwargs(env, recipe.gamma, recipe.env_kwargs, kwargs)
+        try:
+            check_env_builds(env, {**final, "reward": resolved[trial.name].stages[0]})
+        except ValueError as exc:
+            raise ValueError(f"--env-kwargs: trial {trial.name}: {exc}") from None

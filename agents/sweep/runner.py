@@ -129,6 +129,24 @@ def _eval_summary(run_dir: Path) -> str:
     return f"held-out {results.split}/{results.goal}: " + ", ".join(parts)
 
 
+def _stopped_state(run_dir: Path) -> str:
+    """What a stopped trial left in its RUN_DIR: a checkpoint to resume from, or none (stopped before its first)."""
+    import json
+
+    from tolman.agents.rundir.checkpoints import list_checkpoints
+
+    try:
+        status = json.loads((run_dir / "manifest.json").read_text()).get("status")
+    except (OSError, ValueError, AttributeError):
+        status = None
+    found = list_checkpoints(run_dir)
+    if found:
+        step = max(s for s, _ in found)
+        return f"checkpointed at step {step:,}, runs on from there when resumed"
+    note = f" (its manifest still says {status!r})" if status not in (None, "interrupted") else ""
+    return f"stopped before its first checkpoint, nothing saved{note}: starts from step 0 when resumed"
+
+
 def _summary(outcome: Outcome, out: Path) -> str:
     trial, record = outcome.trial, outcome.record
     if outcome.status == "complete":
@@ -138,7 +156,7 @@ def _summary(outcome: Outcome, out: Path) -> str:
         return (f"done    {trial.name}: {record.get('num_timesteps', trial.steps)} steps, "
                 f"{format_duration(outcome.wall_s)}{speed}; {_eval_summary(out / trial.name)}{probed}")
     if outcome.status == "interrupted":
-        return f"stopped {trial.name} after {format_duration(outcome.wall_s)}: checkpointed, runs on when resumed"
+        return f"stopped {trial.name} after {format_duration(outcome.wall_s)}: {_stopped_state(out / trial.name)}"
     return (f"FAILED  {trial.name} after {format_duration(outcome.wall_s)} (exit {outcome.rc}): {outcome.error}; "
             f"log {log_path(out, trial.name)}")
 
@@ -259,7 +277,7 @@ class SweepRun:
         t0 = time.monotonic()
         self.bar = self._open_bar()
         try:
-            with stop_on_signals("stopping the running trials (each checkpoints)") as stop:
+            with stop_on_signals("stopping the running trials (each one training checkpoints)") as stop:
                 self.stop = stop
                 while (self.queue or self.executor.running()) and not self.stopping:
                     self._start_what_fits()
@@ -350,7 +368,7 @@ class SweepRun:
         self.bar.refresh()
 
     def _stop_running(self) -> None:
-        """SIGTERM the running trials (each checkpoints); every trial not complete is reported as stopped."""
+        """SIGTERM the running trials (those training checkpoint); every trial not complete is reported as stopped."""
         self.report.stopped_by = self.stop["signal"]
         for outcome in self.executor.stop():
             self._handle(outcome)

@@ -28,7 +28,9 @@ def add_train_parser(subparsers: Any) -> argparse.ArgumentParser:
                         help="sparse, dense, rnd, s2d-c1..3, d2s-c1..3, s2d@T, d2s@T or MODE>MODE@T1>... "
                              "(default: sparse)")
     parser.add_argument("--seed", type=int, default=0, help="seed (default: 0)")
-    parser.add_argument("--steps", type=str, required=True, help="budget in global env steps: 100000, 250k, 1M")
+    parser.add_argument("--steps", type=str, required=True,
+                        help="budget in global env steps: 100000, 250k, 1M; rounded up to whole rollouts "
+                             "(n_steps x n_envs), resumed or not")
     parser.add_argument("--out", type=Path, default=None,
                         help="RUN_DIR (default: runs/{env}__{schedule}__{seed})")
     parser.add_argument("--recipe", default="default", help="default, paper or a YAML path (default: default)")

@@ -9,7 +9,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-__all__ = ["TrainConfig"]
+__all__ = ["TrainConfig", "budget_timesteps"]
+
+
+def budget_timesteps(steps: int, rollout: int) -> int:
+    """The ``num_timesteps`` a run of budget ``steps`` ends at, resumed or not: the first rollout boundary >= ``steps``
+    (``rollout = n_steps * n_envs``)."""
+    return -(-int(steps) // int(rollout)) * int(rollout)
 
 
 @dataclass
@@ -23,7 +29,9 @@ class TrainConfig:
     seed: int = 0
     """Seed of the learner, the env episodes and the RND target."""
     steps: int = 1_000_000
-    """Budget in global env steps (summed over envs); the run stops at the first update boundary >= it."""
+    """Budget in global env steps (summed over envs), as asked; the run stops at the first rollout (update) boundary
+    >= it, ``ceil(steps / rollout) * rollout`` with ``rollout = n_steps * n_envs``, resumed or not: ``24_000`` trains
+    24,576 steps in rollouts of 1,024. The manifest keeps ``steps`` and the ``num_timesteps`` trained."""
     out: Path | None = None
     """RUN_DIR; default ``runs/{env}__{schedule}__{seed}`` (CleanRL's naming, ``/`` replaced by ``-``)."""
     recipe: str = "default"

@@ -30,18 +30,19 @@ import math
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 import gymnasium as gym
 import numpy as np
 from stable_baselines3.common.vec_env import VecEnv
 
 from tolman.agents.rundir.files import atomic_write_csv
-from tolman.agents.train.envs import EvalSplit, make_vec_env
+from tolman.agents.train.envs import EvalSplit, eval_split_for, make_vec_env
 from tolman.validation import positive_int
 
-__all__ = ["DEFAULT_EPISODE_LIMIT", "DEFAULT_TIGHT_LIMIT", "EVAL_COLUMNS", "EvalProtocol", "HeldOutEvaluator",
-           "env_episode_limit", "eval_protocol", "eval_rows", "evaluate"]
+__all__ = ["DEFAULT_EPISODE_LIMIT", "DEFAULT_TIGHT_LIMIT", "EVAL_COLUMNS", "EVAL_SEED_OFFSET", "Actor", "EvalProtocol",
+           "HeldOutEvaluator", "ModelActor", "env_episode_limit", "eval_protocol", "eval_rows", "eval_seed", "evaluate",
+           "run_episodes"]
 
 #: The first seven are the original columns (other code reads them); the rest came with 20,000-step episodes.
 EVAL_COLUMNS = ("step", "split", "goal", "success_rate", "episode_length", "return", "n_episodes",
@@ -58,6 +59,15 @@ DEFAULT_TIGHT_LIMIT = 500
 
 #: Eval envs run in-process; a few in parallel keep the LSTM batched without another worker pool.
 _MAX_EVAL_ENVS = 4
+
+#: A run of seed ``s`` evaluates on episodes of seed ``s + EVAL_SEED_OFFSET`` (:func:`eval_seed`): never the
+#: training episodes' seeds, and the same at every evaluation of the run.
+EVAL_SEED_OFFSET = 1_000_003
+
+
+def eval_seed(run_seed: int) -> int:
+    """The seed of the evaluation episodes of a run of seed ``run_seed`` (the trainer's and ``tolman evaluate``'s)."""
+    return int(run_seed) + EVAL_SEED_OFFSET
 
 
 def env_episode_limit(env_id: str, env_kwargs: dict[str, Any] | None = None) -> int | None:
@@ -133,6 +143,32 @@ def eval_protocol(
     return EvalProtocol(episodes, lanes, full, cap, min(tight, cap), bool(deterministic))
 
 
+class Actor(Protocol):
+    """What an evaluation runs: one batched decision per venv step.
+
+    ``act`` gets the venv's observations, which lanes start a new episode with them, and each lane's latest info
+    (its reset info at an episode's start, else the info of the step that led to the observation); it returns
+    one action per lane. Recurrent state is the actor's own.
+    """
+
+    def act(self, obs: Any, episode_start: np.ndarray, infos: Sequence[dict[str, Any]]) -> Any: ...
+
+
+class ModelActor:
+    """An SB3 model (``model.predict``) as an :class:`Actor`; its recurrent state is carried between steps and
+    reset by ``episode_start``, as ``RecurrentPPO.predict`` expects."""
+
+    def __init__(self, model: Any, deterministic: bool = False) -> None:
+        self.model = model
+        self.deterministic = bool(deterministic)
+        self.state: Any = None
+
+    def act(self, obs: Any, episode_start: np.ndarray, infos: Sequence[dict[str, Any]]) -> Any:
+        actions, self.state = self.model.predict(obs, state=self.state, episode_start=episode_start,
+                                                 deterministic=self.deterministic)
+        return actions
+
+
 def evaluate(
     model: Any,
     venv: VecEnv,
@@ -142,7 +178,19 @@ def evaluate(
     seed: int = 0,
     cut_at: int | None = None,
 ) -> list[dict[str, Any]]:
-    """Run ``episodes`` episodes (rounded up to a multiple of ``venv.num_envs``) of ``model`` on ``venv``.
+    """:func:`run_episodes` of an SB3 ``model`` (:class:`ModelActor`)."""
+    return run_episodes(ModelActor(model, deterministic), venv, episodes, seed=seed, cut_at=cut_at)
+
+
+def run_episodes(
+    actor: Actor,
+    venv: VecEnv,
+    episodes: int,
+    *,
+    seed: int = 0,
+    cut_at: int | None = None,
+) -> list[dict[str, Any]]:
+    """Run ``episodes`` episodes (rounded up to a multiple of ``venv.num_envs``) of ``actor`` on ``venv``.
 
     Every env runs the same number of episodes, so short (e.g. failed-fast) episodes cannot crowd out long
     ones. The venv is reseeded each call: every evaluation of a run sees the same episodes. An episode's steps
@@ -158,15 +206,16 @@ def evaluate(
     per_env = max(1, math.ceil(episodes / n))
     venv.seed(seed)
     obs = venv.reset()
-    states = None
+    last_infos: list[dict[str, Any]] = list(getattr(venv, "reset_infos", None) or [{} for _ in range(n)])
     starts = np.ones((n,), dtype=bool)
     done_count = np.zeros(n, dtype=int)
     returns = np.zeros(n)
     lengths = np.zeros(n, dtype=int)
     results: list[dict[str, Any]] = []
     while (done_count < per_env).any():
-        actions, states = model.predict(obs, state=states, episode_start=starts, deterministic=deterministic)
+        actions = actor.act(obs, starts, last_infos)
         obs, _, dones, infos = venv.step(actions)
+        reset_infos = getattr(venv, "reset_infos", None)
         for i in range(n):
             returns[i] += float(infos[i].get("sparse_reward", 0.0))
             lengths[i] += 1
@@ -183,6 +232,8 @@ def evaluate(
                 done_count[i] += 1
                 returns[i] = 0.0
                 lengths[i] = 0
+            # The observation of a done lane is its next episode's first: its info is the reset's.
+            last_infos[i] = (reset_infos[i] if dones[i] and reset_infos else infos[i])
         starts = dones
     return results
 
@@ -265,6 +316,7 @@ class HeldOutEvaluator:
         held_out_goal: int | None = None,
     ) -> None:
         self.split = split
+        self.max_episode_steps = max_episode_steps  # the run's limit; the manifest records this very value
         self.held_out_goal = held_out_goal if split.per_goal else None
         self.protocol = eval_protocol(split, max_episode_steps, episodes, deterministic=deterministic,
                                       episode_limit=episode_limit, tight_limit=tight_limit)
@@ -277,6 +329,26 @@ class HeldOutEvaluator:
         self.rows: list[dict[str, Any]] = list(rows)
         self._venv: VecEnv | None = None
 
+    @classmethod
+    def for_run(
+        cls,
+        env_id: str,
+        env_kwargs: dict[str, Any],
+        *,
+        episodes: int,
+        deterministic: bool,
+        run_seed: int,
+        csv_path: Path,
+        rows: Sequence[dict[str, Any]] = (),
+    ) -> HeldOutEvaluator:
+        """The evaluator of a run on the registered ``env_id`` with training ``env_kwargs``: the spec's held-out
+        split (:func:`~tolman.agents.train.envs.eval_split_for`), the run's episode limit
+        (:func:`env_episode_limit`), its held-out goal, and the episodes of :func:`eval_seed` of ``run_seed``."""
+        split = eval_split_for(env_id)
+        return cls(split, env_kwargs, max_episode_steps=env_episode_limit(env_id, env_kwargs), episodes=episodes,
+                   deterministic=deterministic, seed=eval_seed(run_seed), csv_path=csv_path, rows=rows,
+                   held_out_goal=split.held_out_goal(env_id, env_kwargs))
+
     def has_step(self, step: int) -> bool:
         """Whether ``eval.csv`` already holds an evaluation at ``step``."""
         return any(int(r["step"]) == step for r in self.rows)
@@ -286,13 +358,23 @@ class HeldOutEvaluator:
         step = int(model.num_timesteps)
         if self.has_step(step):
             return
+        self.rows.extend(self.measure(step, ModelActor(model, self.deterministic)))
+        atomic_write_csv(self.csv_path, self.rows, EVAL_COLUMNS)
+
+    def measure(self, step: int, actor: Actor) -> list[dict[str, Any]]:
+        """One evaluation of ``actor`` under the protocol: the eval.csv rows of ``step`` (:func:`eval_rows`),
+        not kept or written. ``tolman evaluate`` runs an agent it did not train through this, the trainer
+        through :meth:`evaluate`."""
         venv = self._eval_venv()
         limits = self.protocol
         cut_at = limits.episode_limit if limits.episode_limit < limits.max_episode_steps else None
-        results = evaluate(model, venv, self.episodes, deterministic=self.deterministic, seed=self.seed,
-                           cut_at=cut_at)
-        self.rows.extend(eval_rows(step, self.split, results, self.held_out_goal, self.protocol))
-        atomic_write_csv(self.csv_path, self.rows, EVAL_COLUMNS)
+        results = run_episodes(actor, venv, self.episodes, seed=self.seed, cut_at=cut_at)
+        return eval_rows(step, self.split, results, self.held_out_goal, self.protocol)
+
+    @property
+    def venv(self) -> VecEnv:
+        """The eval venv (``protocol.lanes`` in-process envs), built at first use."""
+        return self._eval_venv()
 
     def _eval_venv(self) -> VecEnv:
         if self._venv is None:  # built at the first evaluation: a run with eval_every=0 builds it only at the end

@@ -11,6 +11,8 @@ from typing import TYPE_CHECKING, Any
 
 import torch
 
+from tolman.agents.train.config import budget_timesteps
+
 if TYPE_CHECKING:
     from tolman.agents.train.config import TrainConfig
     from tolman.agents.train.envs import EvalSplit
@@ -105,7 +107,11 @@ def initial_manifest(
       (:meth:`tolman.agents.train.evaluation.EvalProtocol.to_dict`: episodes, episode and tight limits, step budget);
     * ``schedule``: the ``spec`` as given plus :meth:`Schedule.to_dict` (stages, resolved ``switch_steps``, ...),
       ``stage_modes_by_step``: ``[[0, mode0], [T1, mode1], ...]``, and ``switch_rule`` (:data:`SWITCH_RULE`);
-    * ``ent_before``, ``ent_after``, ``seed``, ``steps``, ``n_envs``, ``vec_env``;
+    * ``ent_before``, ``ent_after``, ``seed``, ``n_envs``, ``vec_env``;
+    * the budget: ``steps`` as asked (also ``config.steps``), ``rollout`` (``n_steps * n_envs``, the env steps
+      between updates) and ``budget_timesteps``, the step the run ends at, ``ceil(steps / rollout) * rollout``,
+      resumed or not; the live ``num_timesteps`` (below) is the step trained so far, ``budget_timesteps`` once
+      complete;
     * ``recipe``: the resolved recipe (:meth:`Recipe.to_dict`);
     * ``versions``, ``git``, ``hardware``: provenance (:func:`package_versions`,
       :func:`~tolman.agents.rundir.git_state.git_info`, :func:`hardware_info`);
@@ -136,6 +142,8 @@ def initial_manifest(
         "ent_after": cfg.ent_after,
         "seed": cfg.seed,
         "steps": cfg.steps,
+        "rollout": recipe.n_steps * n_envs,
+        "budget_timesteps": budget_timesteps(cfg.steps, recipe.n_steps * n_envs),
         "num_timesteps": point.start,
         "n_envs": n_envs,
         "vec_env": cfg.vec_env,

@@ -1,6 +1,9 @@
 """The resume decision: where a training session starts in its RUN_DIR.
 
-A RUN_DIR is fresh, complete (never re-run), or resumable from its newest *valid* checkpoint. Checkpoints newer
+A RUN_DIR is fresh, complete (never re-run), or resumable from its newest *valid* checkpoint. Whatever its status, a
+RUN_DIR with a manifest answers only for the run it holds: the same env, env kwargs, schedule, seed, budget (``steps``
+as asked), recipe and ``n_envs``; any other request is refused with every difference named, and nothing in it
+changes. A manifest whose checkpoints and eval.csv are gone is refused too (not called complete). Checkpoints newer
 than that one are unreadable; they are renamed ``*.corrupt`` (kept for inspection, never picked up again). The
 run's CSV timelines are rewound to the resume step: rows after it belong to a future that did not happen.
 """
@@ -17,7 +20,7 @@ from tolman.agents.rundir.checkpoints import Checkpoint, find_valid_checkpoint, 
 from tolman.agents.rundir.files import canonical_json, read_csv
 from tolman.agents.rundir.lock import LOCK_NAME
 
-__all__ = ["IDENTITY", "ResumePoint", "read_manifest", "resume_point", "run_identity"]
+__all__ = ["IDENTITY", "ResumePoint", "identity_differences", "read_manifest", "resume_point", "run_identity"]
 
 #: Config keys that make a RUN_DIR one run: resuming with any other value would splice two runs together.
 IDENTITY = ("env_id", "schedule", "seed", "steps", "recipe")
@@ -113,27 +116,65 @@ def _refuse_files_without_manifest(run_dir: Path) -> None:
                      "choose another --out")
 
 
-def _check_same_run(old: dict[str, Any], identity: dict[str, Any], run_dir: Path) -> None:
-    for key in IDENTITY:
-        if old.get("config", {}).get(key) != identity[key]:
-            raise ValueError(
-                f"{run_dir} holds a run with {key}={old.get('config', {}).get(key)!r}, not {identity[key]!r}; "
-                "resume it with the same arguments or choose another --out"
-            )
+def _manifest_env_kwargs(old: dict[str, Any]) -> dict[str, Any] | None:
+    had = (old.get("env") or {}).get("kwargs")
+    return had if isinstance(had, dict) else None
 
 
-def _check_same_env_kwargs(old: dict[str, Any], env_kwargs: dict[str, Any], run_dir: Path) -> None:
-    # A different max_episode_steps or obs size would splice two protocols into one timeline. Compared as the
-    # manifest stored them (tuples read back as lists, numpy values as numbers).
-    had = old.get("env", {}).get("kwargs")
-    if had is not None and canonical_json(had) != canonical_json(env_kwargs):
+def identity_differences(old: dict[str, Any], identity: dict[str, Any], *, env_kwargs: dict[str, Any] | None = None,
+                         n_envs: int | None = None) -> list[str]:
+    """Every way the requested run differs from the one ``old`` (a manifest) describes, as ``"key=old, not new"``.
+
+    Compared: the :data:`IDENTITY` keys (``steps`` as asked, not as trained), each env kwarg (as the manifest stored
+    them: tuples read back as lists, numpy values as numbers; a manifest without kwargs is not compared) and
+    ``n_envs`` (only when the request names one).
+
+    :param env_kwargs: the requested run's resolved env kwargs; None: not compared.
+    :param n_envs: the requested ``n_envs``; None: whatever the run has.
+    """
+    config = old.get("config") or {}
+    diffs = [f"{key}={config.get(key)!r}, not {identity[key]!r}"
+             for key in IDENTITY if config.get(key) != identity[key]]
+    had = _manifest_env_kwargs(old)
+    if env_kwargs is not None and had is not None and canonical_json(had) != canonical_json(env_kwargs):
+        # A different max_episode_steps or obs size would splice two protocols into one timeline.
         changed = sorted(k for k in {*had, *env_kwargs}
                          if canonical_json(had.get(k)) != canonical_json(env_kwargs.get(k)))
+        diffs.append(f"env kwargs {', '.join(f'{k}={had.get(k)!r}' for k in changed)}, not "
+                     f"{', '.join(f'{k}={env_kwargs.get(k)!r}' for k in changed)}")
+    if n_envs is not None and n_envs != old.get("n_envs"):
+        diffs.append(f"n_envs={old.get('n_envs')!r}, not {n_envs!r}")
+    return diffs
+
+
+def _check_same_run(old: dict[str, Any], identity: dict[str, Any], run_dir: Path, *,
+                    env_kwargs: dict[str, Any] | None = None, n_envs: int | None = None) -> None:
+    """Refuse a request for another run than the one in RUN_DIR, whatever its status: one error naming every
+    difference (:func:`identity_differences`)."""
+    diffs = identity_differences(old, identity, env_kwargs=env_kwargs, n_envs=n_envs)
+    if diffs:
         raise ValueError(
-            f"{run_dir} was trained with env kwargs {', '.join(f'{k}={had.get(k)!r}' for k in changed)}, not "
-            f"{', '.join(f'{k}={env_kwargs.get(k)!r}' for k in changed)}; resume it with the same --env-kwargs "
-            "(and recipe env_kwargs) or choose another --out"
+            f"{run_dir} holds another run (status {old.get('status')!r}): {'; '.join(diffs)}; nothing was "
+            "changed. Use the same arguments (and --resume to continue an incomplete run), or choose another --out"
         )
+
+
+def _refuse_manifest_only(old: dict[str, Any], run_dir: Path) -> None:
+    """A manifest whose run's files are gone (no checkpoint, no eval.csv) is neither complete nor resumable.
+
+    Only an incomplete run that never wrote a checkpoint (it died before its first one, and before or without an
+    evaluation) may restart from step 0 with ``resume``: it has nothing to lose.
+    """
+    if list_checkpoints(run_dir) or (run_dir / "eval.csv").is_file():
+        return
+    status, step = old.get("status"), int(old.get("num_timesteps") or 0)
+    if status != "complete" and not old.get("checkpoints"):
+        return
+    raise ValueError(
+        f"{run_dir} holds a manifest.json (status {status!r}, step {step}) but no checkpoints and no eval.csv: "
+        "the run's files are gone, so it is neither complete nor resumable; nothing was changed. Restore its "
+        "checkpoints/ and eval.csv, or remove manifest.json (or choose another --out) to start a new run"
+    )
 
 
 def resume_point(run_dir: Path, identity: dict[str, Any], *, resume: bool, n_envs: int | None,
@@ -144,14 +185,18 @@ def resume_point(run_dir: Path, identity: dict[str, Any], *, resume: bool, n_env
     :param env_kwargs: the requested run's resolved env kwargs (recipe and user kwargs merged); None: not checked.
     :param resume: the user asked to continue an existing run.
     :param n_envs: the requested ``n_envs`` (None: whatever the run has).
-    :raises ValueError: the RUN_DIR holds another run, an existing run without ``resume``, a different
-        ``n_envs`` or different env kwargs, an unreadable manifest, or files but no manifest (with or without
-        ``resume``: it never restarts from step 0 over existing files).
+    :raises ValueError: the RUN_DIR holds another run (another env, env kwargs, schedule, seed, budget, recipe or
+        ``n_envs``; checked whether or not the run is complete, every difference named), an incomplete run without
+        ``resume``, a manifest whose checkpoints and eval.csv are gone, an unreadable manifest, or files but no
+        manifest (with or without ``resume``: it never restarts from step 0 over existing files).
     """
     old = read_manifest(run_dir / "manifest.json")
     if old is None:
         _refuse_files_without_manifest(run_dir)
         return ResumePoint(run_dir, None, None)
+    # Every call, complete run or not: a RUN_DIR never answers for another configuration.
+    _check_same_run(old, identity, run_dir, env_kwargs=env_kwargs, n_envs=n_envs)
+    _refuse_manifest_only(old, run_dir)
     if old.get("status") == "complete":
         return ResumePoint(run_dir, old, None)
     if not resume:
@@ -159,11 +204,6 @@ def resume_point(run_dir: Path, identity: dict[str, Any], *, resume: bool, n_env
             f"{run_dir} already holds a run (status {old.get('status')!r}); pass --resume to continue it "
             "or choose another --out"
         )
-    _check_same_run(old, identity, run_dir)
-    if n_envs is not None and n_envs != old.get("n_envs"):
-        raise ValueError(f"{run_dir} was trained with n_envs={old.get('n_envs')}; resume needs the same")
-    if env_kwargs is not None:
-        _check_same_env_kwargs(old, env_kwargs, run_dir)
 
     ckpt = find_valid_checkpoint(run_dir)
     if ckpt is None:

@@ -12,9 +12,16 @@ RUN_DIR layout::
 
 Every file is written atomically. ``resume=True`` continues from the newest valid checkpoint at the same
 schedule position (the stage comes from ``num_timesteps``); a complete run is never re-run, and files without a
-manifest are never trained over (:mod:`tolman.agents.train.resume`). SIGTERM/SIGINT stop at the next env step, write a
-checkpoint and mark the run ``interrupted`` (resumable); a dead env worker marks it ``failed``
-(:mod:`tolman.agents.train.vec_env_guard`).
+manifest are never trained over, and a RUN_DIR never takes another run's configuration, complete or not
+(:mod:`tolman.agents.train.resume`). SIGTERM/SIGINT let the rollout in progress and its update finish, then write a
+checkpoint at that rollout boundary and mark the run ``interrupted`` (resumable; a second signal stops at once); a
+dead env worker marks it ``failed`` (:mod:`tolman.agents.train.vec_env_guard`).
+
+**Budget.** ``steps`` is rounded up to whole rollouts (``n_steps * n_envs`` env steps): a run trains
+``ceil(steps / rollout) * rollout`` steps, resumed or not. Every checkpoint is on that rollout grid (periodic ones at
+rollout starts, a stop's at the boundary after its update, the final one at the end), so a resumed run stops at
+exactly the step an uninterrupted one does. The manifest records both ``steps`` (as asked) and ``num_timesteps`` (as
+trained).
 
 :func:`train` is an outline of named steps: the resume point (:func:`~tolman.agents.train.resume.resume_point`), the
 initial manifest (:func:`~tolman.agents.train.manifest.initial_manifest`, which documents the schema), the vec-env
@@ -49,12 +56,11 @@ from tolman.agents.train.callbacks import (
     AtomicCSVWriter,
     EveryStepsCallback,
     ProgressCallback,
-    StopFlagCallback,
     TrainingDiagnostics,
 )
-from tolman.agents.train.config import TrainConfig
-from tolman.agents.train.envs import check_env_id, cpu_count, eval_split_for, learner_env_kwargs, make_vec_env
-from tolman.agents.train.evaluation import EVAL_COLUMNS, HeldOutEvaluator, env_episode_limit
+from tolman.agents.train.config import TrainConfig, budget_timesteps
+from tolman.agents.train.envs import check_env_id, cpu_count, learner_env_kwargs, make_vec_env
+from tolman.agents.train.evaluation import EVAL_COLUMNS, HeldOutEvaluator
 from tolman.agents.train.manifest import initial_manifest, now_iso, package_versions
 from tolman.agents.train.recipes import Recipe, load_recipe
 from tolman.agents.train.resume import ResumePoint, resume_point, run_identity
@@ -68,7 +74,8 @@ from tolman.validation import positive_int
 
 # EVAL_COLUMNS is re-exported: eval.csv's columns are defined in tolman.agents.train.evaluation.
 __all__ = [
-    "EVAL_COLUMNS", "TrainConfig", "TrainResult", "build_vec_env_stack", "check_env_builds", "default_run_dir", "train",
+    "EVAL_COLUMNS", "TrainConfig", "TrainResult", "budget_timesteps", "build_vec_env_stack", "check_env_builds",
+    "default_run_dir", "train",
 ]
 
 
@@ -205,25 +212,24 @@ def _begin_session(
     point: ResumePoint, device: str,
 ) -> _Run:
     """The session's run state, with the initial manifest written (status ``running``)."""
-    split = eval_split_for(env_id)
+    # The held-out split, the run's episode limit, its held-out goal and the evaluation seed, resolved once
+    # (HeldOutEvaluator.for_run, which `tolman evaluate` uses too); the manifest records the same values.
+    evaluator = HeldOutEvaluator.for_run(
+        env_id, env_kwargs, episodes=int(cfg.eval_episodes or recipe.eval["episodes"]),
+        deterministic=bool(recipe.eval["deterministic"]), run_seed=cfg.seed, csv_path=point.run_dir / "eval.csv",
+        rows=point.eval_rows(),
+    )
+    split = evaluator.split
     if split.split == "train":
         print(f"tolman: warning: {env_id} has no held-out eval split; evaluating on the training env "
               "(recorded as eval_env.eval_on_training_env in the manifest)", file=sys.stderr)
-    # The run's episode limit, resolved once: the manifest and the evaluation protocol both carry this value.
-    max_episode_steps = env_episode_limit(env_id, env_kwargs)
-    evaluator = HeldOutEvaluator(
-        split, env_kwargs, max_episode_steps=max_episode_steps,
-        episodes=int(cfg.eval_episodes or recipe.eval["episodes"]),
-        deterministic=bool(recipe.eval["deterministic"]), seed=cfg.seed + 1_000_003,
-        csv_path=point.run_dir / "eval.csv", rows=point.eval_rows(),
-        held_out_goal=split.held_out_goal(env_id, env_kwargs),
-    )
     run = _Run(cfg, schedule, point.run_dir, evaluator)
     run.session = {"started_at": now_iso(), "start_step": point.start, "end_step": point.start, "steps_per_s": None,
                    "git": git_info(), "versions": package_versions()}
     n_envs = int(point.old["n_envs"]) if point.old is not None else int(cfg.n_envs or recipe.n_envs or cpu_count())
     run.manifest = initial_manifest(
-        cfg, identity=run_identity(cfg), env_id=env_id, env_kwargs=env_kwargs, max_episode_steps=max_episode_steps,
+        cfg, identity=run_identity(cfg), env_id=env_id, env_kwargs=env_kwargs,
+        max_episode_steps=evaluator.max_episode_steps,
         eval_split=split, evaluation=evaluator.protocol, schedule=schedule, recipe=recipe, n_envs=n_envs,
         device=device, point=point, session=run.session,
     )
@@ -317,9 +323,12 @@ def _callbacks(run: _Run, recipe: Recipe, point: ResumePoint, extra: Sequence[Ba
     hooks.append(EveryStepsCallback(checkpoint_every, run.checkpoint))
     if eval_every > 0:
         # The untrained policy is evaluated once, at step 0; a resume continues on the eval_every grid rather than
-        # evaluating at its checkpoint step (off the grid, and up to 60k env steps in the mazes per resume).
-        at_zero = point.start == 0 and not run.evaluator.has_step(0)
-        hooks.append(EveryStepsCallback(max(eval_every, 1), run.evaluate, at_start=at_zero))
+        # evaluating at its checkpoint step (up to 60k env steps in the mazes per resume), unless the grid point at
+        # or before it was never evaluated (a stop lands at a rollout start before that start's evaluation).
+        grid = point.start // eval_every * eval_every
+        evaluated = [int(r["step"]) for r in point.eval_rows()]
+        due = not any(step >= grid for step in evaluated) and not run.evaluator.has_step(point.start)
+        hooks.append(EveryStepsCallback(max(eval_every, 1), run.evaluate, at_start=due))
     earlier = (point.ckpt.state.get("diagnostics") or {}).get("goal_arrivals") if point.ckpt else None
     run.diagnostics_cb = TrainingDiagnostics(int(run.manifest["n_envs"]), earlier)
     hooks.append(run.diagnostics_cb)
@@ -328,23 +337,60 @@ def _callbacks(run: _Run, recipe: Recipe, point: ResumePoint, extra: Sequence[Ba
     return hooks
 
 
-def _learn(run: _Run, hooks: list[BaseCallback], rollout: int, resumed: bool) -> TrainResult:
-    """Train to the budget (or to a stop signal), then the final evaluation and checkpoint."""
+class _StopRequested(Exception):
+    """Raised at a rollout start once a stop was requested: ends ``learn()`` on the rollout grid."""
+
+
+class _StopAtRolloutBoundary(BaseCallback):
+    """Once ``flag()`` is true, end ``learn()`` at the next rollout start, before any env step of it.
+
+    A stop mid-rollout (SB3's ``on_step`` returning False) would leave ``num_timesteps`` off the rollout grid and
+    drop the partial rollout's samples untrained; a run resumed from there would end ``start % rollout`` steps past
+    (or short of) the step an uninterrupted run ends at. First among the hooks, so that no periodic evaluation or
+    checkpoint starts after the request (a resume runs an evaluation that fell due here).
+    """
+
+    def __init__(self, flag: Any) -> None:
+        super().__init__()
+        self.flag = flag
+
+    def _on_rollout_start(self) -> None:
+        if self.flag():
+            raise _StopRequested
+
+    def _on_step(self) -> bool:
+        return True
+
+
+def _learn(run: _Run, hooks: list[BaseCallback], rollout: int, resumed: bool,
+           stop: dict[str, str | None]) -> TrainResult:
+    """Train to the budget (or to a stop signal, at the next rollout boundary), then the final evaluation and
+    checkpoint. ``stop`` is the session's stop request (:func:`stop_on_signals`), which may already be set by a
+    signal that came while the envs and the model were being built."""
     cfg, model = run.cfg, run.model
-    with stop_on_signals("checkpointing at the next env step") as stop:
-        hooks = [*hooks, StopFlagCallback(lambda: stop["signal"] is not None)]
-        remaining = max(cfg.steps - model.num_timesteps, 0)
-        if remaining > 0:
+    callback = CallbackList([_StopAtRolloutBoundary(lambda: stop["signal"] is not None), *hooks])
+    # learn(reset_num_timesteps=False) adds num_timesteps back: it runs whole rollouts while num_timesteps <
+    # steps, which ends at budget_timesteps(steps, rollout) because every resume starts on the grid.
+    remaining = max(cfg.steps - model.num_timesteps, 0)
+    if remaining > 0 and stop["signal"] is None:
+        try:
             model.learn(
-                total_timesteps=remaining, callback=CallbackList(hooks), reset_num_timesteps=not resumed,
+                total_timesteps=remaining, callback=callback, reset_num_timesteps=not resumed,
                 log_interval=max(1, min(2048, cfg.steps // 20) // rollout), progress_bar=False,
             )
-        if stop["signal"] is not None:
-            run.checkpoint(model)
-            run.write_manifest(status="interrupted", resumable=True, interrupted_by=stop["signal"])
-            print(f"tolman: stopped by {stop['signal']} at step {model.num_timesteps}; checkpoint written, "
-                  f"continue with --resume", file=sys.stderr)
-            return run.result("interrupted")
+        except _StopRequested:
+            callback.on_training_end()  # what learn() would have done: threads restored, progress bar closed
+    if stop["signal"] is not None:
+        run.checkpoint(model)
+        run.write_manifest(status="interrupted", resumable=True, interrupted_by=stop["signal"])
+        print(f"tolman: stopped by {stop['signal']} at step {model.num_timesteps}; checkpoint written, "
+              f"continue with --resume", file=sys.stderr)
+        return run.result("interrupted")
+    budget = budget_timesteps(cfg.steps, rollout)
+    if model.num_timesteps != budget:  # only a run resumed from an off-grid checkpoint (written before the fix)
+        print(f"tolman: warning: {run.run_dir} ends at step {model.num_timesteps}, not at {budget} (the first "
+              f"rollout boundary >= {cfg.steps}): it was resumed from a checkpoint off the rollout grid",
+              file=sys.stderr)
     run.evaluate(model)
     run.checkpoint(model)
     run.write_manifest(status="complete", resumable=False, finished_at=now_iso())
@@ -360,8 +406,9 @@ def train(config: TrainConfig, *, callbacks: Sequence[BaseCallback] = ()) -> Tra
     :param callbacks: extra SB3 callbacks, run after the trainer's own (which include the reward schedule).
 
     :raises ValueError: bad configuration (unknown env / schedule / recipe, negative steps, env kwargs the env
-        rejects, an ``out`` that is a file, a RUN_DIR that holds a different run, an existing run without
-        ``resume``), before any env worker is started or any file written. Its subclass
+        rejects, an ``out`` that is a file, a RUN_DIR that holds a different run, complete or not, a manifest whose
+        checkpoints and eval.csv are gone, an existing run without ``resume``), before any env worker is started or
+        any file written. Its subclass
         :class:`~tolman.agents.rundir.lock.RunDirLocked`: another process is training the RUN_DIR.
     :raises tolman.agents.train.vec_env_guard.EnvWorkerDied: an env worker died; the run is marked ``failed``.
     """
@@ -415,11 +462,15 @@ def _run_session(
     """Envs, model, logger and hooks, then learn; whatever ends the session is recorded in the manifest."""
     venv: VecEnv | None = None
     try:
-        venv = build_vec_env_stack(run, env_id, env_kwargs, recipe, point)
-        model = _build_model(run, venv, recipe, point.ckpt, device)
-        _attach_logger(model, run.run_dir, point.progress_rows())
-        hooks = _callbacks(run, recipe, point, callbacks)
-        return _learn(run, hooks, rollout=recipe.n_steps * venv.num_envs, resumed=point.ckpt is not None)
+        # Installed before the envs start: a SIGTERM while they and the model are built (seconds, with torch's
+        # imports) is a stop request too, so the run ends `interrupted` with a checkpoint, not `running`.
+        with stop_on_signals("checkpointing after this rollout and its update (signal again to stop at once)") as stop:
+            venv = build_vec_env_stack(run, env_id, env_kwargs, recipe, point)
+            model = _build_model(run, venv, recipe, point.ckpt, device)
+            _attach_logger(model, run.run_dir, point.progress_rows())
+            hooks = _callbacks(run, recipe, point, callbacks)
+            return _learn(run, hooks, rollout=recipe.n_steps * venv.num_envs, resumed=point.ckpt is not None,
+                          stop=stop)
     except BaseException as exc:
         # Anything that ends the run here (a bug, an env crash, a second Ctrl-C) leaves a manifest that says so;
         # earlier checkpoints stay valid, so the run can still be resumed.
