@@ -459,3 +459,28 @@ def test_runs_of_one_budget_that_trained_different_steps_are_not_pooled_without_
     assert cli_main(["leaderboard", str(tmp_path / "runs"), "-o", str(out), "--reps", "200", "--md", str(md),
                      "--pool-budgets"]) == 0
     assert "trained steps" not in md.read_text().split("\n## ")[0]
+
+
+def test_runs_evaluated_under_different_protocols_are_refused(tmp_path: Path) -> None:
+    """A run evaluated with other episodes or limits (a ``tolman evaluate`` run, say) does not compare with the
+    trained runs of its env and split, whatever its recipe; the same protocol is shown beside them."""
+    protocol = {"episodes": 12, "lanes": 4, "max_episode_steps": 20000, "episode_limit": 5000, "tight_limit": 500,
+                "deterministic": False}
+
+    def with_protocol(run: Path, recipe: str, **changes: Any) -> None:
+        data = json.loads((run / "manifest.json").read_text())
+        data["evaluation"] = {**protocol, **changes}
+        data["config"]["recipe"] = recipe
+        (run / "manifest.json").write_text(json.dumps(data))
+
+    for seed in range(2):
+        with_protocol(fake_run(tmp_path, "dense", seed, [0.0, 0.5]), "default")
+    external = fake_run(tmp_path / "ext", "sparse", 0, [0.0, 1.0])
+    with_protocol(external, "external:bump-turn")
+    runs, _ = collect([tmp_path])
+    board = build_board(runs, reps=200)
+    assert {r["recipe"] for r in board.rows} == {"default", "external:bump-turn"}
+    with_protocol(external, "external:bump-turn", episodes=24)
+    runs, _ = collect([tmp_path])
+    with pytest.raises(ValueError, match="different protocols.*episodes=24"):
+        build_board(runs, reps=200)

@@ -43,7 +43,8 @@ __all__ = ["BOARD_COLUMNS", "CURVE_COLUMNS", "METRICS", "POI_COLUMNS", "RUN_COLU
 METRICS: dict[str, int] = {"success_rate": 1, "success_tight": 1, "success_auc": 1, "episode_length": -1,
                            "episode_length_median": -1, "return": 1, "sharpness": 0}
 RUN_COLUMNS = ("run", "run_dir", "status", "env", "kwargs", "split", "recipe", "schedule", "stages", "switch_steps",
-               "switched_at", "seed", "steps", "num_timesteps", "max_episode_steps", "final_step", "n_episodes",
+               "switched_at", "seed", "steps", "num_timesteps", "max_episode_steps", "eval_protocol", "final_step",
+               "n_episodes",
                "n_unfinished", *METRICS, "wall_s", "code_version", "git_sha", "git_dirty", "tolman_version",
                *COPY_COLUMNS)
 BOARD_COLUMNS = ("env", "kwargs", "split", "recipe", "schedule", "steps", "n_runs", "n_incomplete", "metric", "iqm",
@@ -129,6 +130,19 @@ def code_version(manifest: Mapping[str, Any]) -> str:
     return ">".join(seen)
 
 
+#: The fields of a manifest's ``evaluation`` that make two runs' figures comparable (the rest follow from them).
+PROTOCOL_FIELDS = ("episodes", "max_episode_steps", "episode_limit", "tight_limit", "deterministic")
+
+
+def eval_protocol(manifest: Mapping[str, Any]) -> str:
+    """The run's evaluation protocol as one ``runs.csv`` cell, ``episodes=12;max_episode_steps=20000;...``; empty
+    for a manifest without one. Trained and ``tolman evaluate`` runs record the same block."""
+    protocol = manifest.get("evaluation")
+    if not isinstance(protocol, Mapping):
+        return ""
+    return ";".join(f"{k}={protocol.get(k)}" for k in PROTOCOL_FIELDS)
+
+
 def _switched_at(manifest: Mapping[str, Any]) -> str:
     """Per later stage, the first and last env's actual switch step: ``"205-260"`` (stages joined by ``;``)."""
     steps: dict[int, list[int]] = defaultdict(list)
@@ -176,7 +190,8 @@ def run_row(results: RunResults) -> dict[str, Any]:
         "switch_steps": ";".join(str(t) for t in (m.get("schedule") or {}).get("switch_steps", [])),
         "switched_at": _switched_at(m), "seed": m.get("seed", config.get("seed")),
         "steps": m.get("steps", config.get("steps")), "num_timesteps": m.get("num_timesteps"),
-        "max_episode_steps": (m.get("env") or {}).get("max_episode_steps"), "final_step": results.final_step,
+        "max_episode_steps": (m.get("env") or {}).get("max_episode_steps"), "eval_protocol": eval_protocol(m),
+        "final_step": results.final_step,
         "n_episodes": results.n_episodes, "n_unfinished": results.n_unfinished,
         **{k: results.final.get(k) for k in EVAL_METRICS},
         "success_auc": _auc(results), "sharpness": results.sharpness, "wall_s": _wall_s(m),
@@ -234,6 +249,7 @@ class Board:
 
 def _check_pooling(complete: Sequence[Mapping[str, Any]], pool_budgets: bool, pool_versions: bool,
                    pool_trained_steps: bool = False) -> None:
+    _check_protocols(complete)
     groups: dict[tuple[str, str, str], list[Mapping[str, Any]]] = defaultdict(list)
     for row in complete:
         groups[(str(row["env"]), str(row["kwargs"]), str(row["recipe"]))].append(row)
@@ -250,6 +266,23 @@ def _check_pooling(complete: Sequence[Mapping[str, Any]], pool_budgets: bool, po
                                  "or give the directories of one")
         if not pool_trained_steps:
             _check_trained_steps(rows, where)
+
+
+def _check_protocols(complete: Sequence[Mapping[str, Any]]) -> None:
+    """Every run shown for one env, kwargs and split, whatever its recipe or trainer (``tolman evaluate`` runs
+    included), was evaluated under one protocol: other episode counts or limits make figures that do not compare,
+    so they are refused, with no flag to pool them."""
+    groups: dict[tuple[str, str, str], dict[str, list[str]]] = defaultdict(lambda: defaultdict(list))
+    for row in complete:
+        if row.get("eval_protocol"):  # a runs.csv from before the column: nothing to check
+            key = (str(row["env"]), str(row["kwargs"]), str(row["split"]))
+            groups[key][str(row["eval_protocol"])].append(str(row["run"]))
+    for (env, kwargs, split), protocols in sorted(groups.items()):
+        if len(protocols) > 1:
+            listed = "; ".join(f"{p} ({len(runs)} runs, e.g. {runs[0]})" for p, runs in sorted(protocols.items()))
+            raise ValueError(f"{env} {kwargs} {split}: runs evaluated under different protocols do not compare: "
+                             f"{listed}; evaluate them alike (tolman evaluate --episodes) or give the directories "
+                             "of one")
 
 
 def _check_trained_steps(rows: Sequence[Mapping[str, Any]], where: str) -> None:
