@@ -96,7 +96,7 @@ def comparison(board_rows: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
     out: list[dict[str, Any]] = []
     for (env, kwargs, split, recipe), by_schedule in sorted(ours.items()):
         paper = paper_row(env, kwargs, split)
-        if paper is None:
+        if paper is None or not set(paper.perf) & set(by_schedule):  # e.g. a `tolman evaluate` section: no schedule
             continue
         for schedule in sorted(set(paper.perf) | set(by_schedule), key=schedule_order):
             mine = by_schedule.get(schedule, {})
