@@ -4,6 +4,10 @@ modules. Each probe writes into ``RUN_DIR/probes/``; given several RUN_DIRs it a
 
 The one-table probes (``rnn-distance``, ``actions``, ``map-decoding``, ``sharpness``) run each RUN_DIR through
 their module's ``probe()``, the function ``tolman sweep`` calls too (``agents/sweep/probes.py``).
+
+An external RUN_DIR (``tolman evaluate``) gets the behaviour probes (``record``, ``actions``, ``heatmap``) through
+its policy; the :data:`HIDDEN_STATE_PROBES` refuse it (exit 2, one line, nothing written) unless it evaluated
+recurrent SB3 models, and ``tolman probe all`` skips them for it.
 """
 
 from __future__ import annotations
@@ -20,10 +24,12 @@ if TYPE_CHECKING:
     from tolman.probes.ppo_loss import BatchSettings
     from tolman.probes.trajectory import Trajectory
 
-__all__ = ["ALL", "add_probe_parser"]
+__all__ = ["ALL", "HIDDEN_STATE_PROBES", "add_probe_parser"]
 
 #: What ``tolman probe all`` runs, in order (``rnn-distance`` records the trajectory when there is none).
 ALL = ("rnn-distance", "actions", "heatmap", "map-decoding", "landscape", "sharpness")
+#: The probes that need a recurrent model's hidden states or PPO loss (not a policy an external run evaluated).
+HIDDEN_STATE_PROBES = ("rnn-distance", "map-decoding", "landscape", "sharpness")
 
 
 # ------------------------------------------------------------------------------------------------ helpers
@@ -50,6 +56,12 @@ def _runs(args: argparse.Namespace) -> list[ProbeRun]:
         if run.manifest.get("status") == "running":
             warn(f"{run.run_dir} is still training (manifest status 'running'): probing the checkpoints it has now")
     return runs
+
+
+def _hidden_states(runs: Sequence[ProbeRun], probe: str) -> None:
+    """:raises ValueError: a run cannot give ``probe`` hidden states or a loss (checked before anything is written)."""
+    for run in runs:
+        run.require_hidden_states(probe)
 
 
 def _progress(args: argparse.Namespace) -> bool:
@@ -114,6 +126,7 @@ def _rnn_distance(args: argparse.Namespace) -> int:
     from tolman.probes.record import plot_trajectory
 
     runs = _runs(args)
+    _hidden_states(runs, "rnn-distance")
     traj = _trajectories(args, runs)
     results = []
     for run in runs:
@@ -173,6 +186,7 @@ def _map_decoding(args: argparse.Namespace) -> int:
     from tolman.probes import map_decoding as decoding_probe
 
     runs = _runs(args)
+    _hidden_states(runs, "map-decoding")
     data = decoding_probe.decoding_dataset(runs[0], episodes=args.episodes, seed=args.seed, split=args.split,
                                            progress=_progress(args))
     if len(runs) > 1:
@@ -202,6 +216,8 @@ def _landscape(args: argparse.Namespace) -> int:
     if not args.run_dirs and not args.pair:
         raise ValueError("landscape needs RUN_DIRs or --pair RUN_A RUN_B")
     runs = _runs(args)
+    pair = [load_run(d) for d in args.pair] if args.pair else []
+    _hidden_states([*runs, *pair], "landscape")
     common = {"resolution": args.resolution, "span": args.span, "seed": args.seed, "batch": _batch(args),
               "term": args.term, "progress": _progress(args)}
     columns = ("step", "loss_at_theta", "min", "max")
@@ -214,7 +230,6 @@ def _landscape(args: argparse.Namespace) -> int:
     if out := _compare(args, runs):
         print(f"wrote {landscape_probe.plot_runs(out / 'landscape_surface.png', results)}")
     if args.pair:
-        pair = [load_run(d) for d in args.pair]
         args.out.mkdir(parents=True, exist_ok=True)
         a, b = landscape_probe.landscape_pair(pair[0], pair[1], args.out, spec=args.checkpoints, **common)
         for result in (a, b):
@@ -228,6 +243,7 @@ def _sharpness(args: argparse.Namespace) -> int:
     from tolman.probes import sharpness as sharpness_probe
 
     runs = _runs(args)
+    _hidden_states(runs, "sharpness")
     results = []
     for run in runs:
         rows = sharpness_probe.probe(run, args.checkpoints, rho=args.rho, batch=_batch(args), term=args.term,
@@ -268,10 +284,19 @@ def _split(parser: argparse.ArgumentParser, default: str) -> None:
 
 
 def _all(args: argparse.Namespace) -> int:
+    from tolman.probes.loader import load_run
+
+    runs = [load_run(d) for d in args.run_dirs]
     argv = [str(d) for d in args.run_dirs] + ["--out", str(args.out), "--seed", str(args.seed), "--checkpoints",
                                               args.checkpoints, "--torch-threads", str(args.torch_threads)]
     argv += ["--no-progress"] if args.no_progress else []
     for name in ALL:
+        if name in HIDDEN_STATE_PROBES:
+            try:
+                _hidden_states(runs, name)
+            except ValueError as exc:
+                print(f"== tolman probe {name}: skipped ({exc})")
+                continue
         print(f"== tolman probe {name}")
         sub_args = args.parsers[name].parse_args(argv)
         sub_args.func(sub_args)

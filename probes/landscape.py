@@ -129,6 +129,7 @@ def landscape(run: ProbeRun, steps: Sequence[int], *, resolution: int = 11, span
               batch: BatchSettings = DEFAULT_BATCH, term: str = "loss", directions: Path | None = None,
               progress: bool = True) -> LandscapeResult:
     """One run's landscapes around each checkpoint of ``steps``; writes the npz and the PNGs."""
+    run.require_hidden_states("landscape")
     if term not in TERMS:
         raise ValueError(f"--term must be one of {', '.join(TERMS)}, got {term!r}")
     alphas = grid(resolution, span)
@@ -170,6 +171,8 @@ def landscape_pair(run_a: ProbeRun, run_b: ProbeRun, out: Path, *, spec: str = "
                    span: float = 10.0, seed: int = 0, batch: BatchSettings = DEFAULT_BATCH, term: str = "loss",
                    progress: bool = True) -> tuple[LandscapeResult, LandscapeResult]:
     """Both runs' landscapes in the directions and on the batch of their shared checkpoint (module docstring)."""
+    run_a.require_hidden_states("landscape")
+    run_b.require_hidden_states("landscape")
     if term not in TERMS:
         raise ValueError(f"--term must be one of {', '.join(TERMS)}, got {term!r}")
     alphas = grid(resolution, span)

@@ -9,6 +9,15 @@
 Envs are built only from what the manifest records (``env.id``/``env.kwargs``, ``eval_env.id``/``eval_env.kwargs``);
 an id may be Gymnasium's ``module:Id`` form, which ``gym.make`` imports. Loading never writes: a checkpoint is read
 into memory and the file is left as it was.
+
+**External runs** (``tolman evaluate``, manifest ``trainer: "external"``) open as an :class:`ExternalRun`: no
+``checkpoints/`` folder, and one "checkpoint" per model the run evaluated. A policy (``random``, ``module:Factory``,
+``file.py:Factory``) is one entry at the run's ``num_timesteps`` (0 for a fixed policy), loaded as an
+:class:`ExternalAgent` that the behaviour probes roll out through its ``reset(seed)``/``act(obs, info)``; an SB3
+zip (``config.policy``) or a series of them (``config.checkpoints``) is loaded as a trained checkpoint is, so a
+recurrent one is probed like a trained run. Paths in the manifest are as ``tolman evaluate`` was given them
+(relative to the directory it ran in). Probes that need hidden states or the PPO loss
+(:meth:`ProbeRun.require_hidden_states`) refuse an external run without a recurrent SB3 checkpoint.
 """
 
 from __future__ import annotations
@@ -40,7 +49,8 @@ from tolman.agents.rundir.checkpoints import (
     step_in_name,
 )
 
-__all__ = ["Agent", "CheckpointError", "ProbeRun", "Transition", "as_run", "learner_observation_space", "load_run"]
+__all__ = ["Agent", "CheckpointError", "ExternalAgent", "ExternalRun", "ProbeRun", "Transition", "as_run",
+           "learner_observation_space", "load_run"]
 
 
 class CheckpointError(ValueError):
@@ -89,6 +99,19 @@ class Agent:
         if self.vecnormalize is not None and getattr(self.vecnormalize, "norm_reward", False):
             return np.asarray(self.vecnormalize.normalize_reward(reward))
         return reward
+
+
+@dataclass
+class ExternalAgent:
+    """An external run's policy (``random``, ``module:Factory``, ``file.py:Factory``): no model, no hidden states;
+    :func:`tolman.probes.trajectory.play_episodes` rolls it out through ``reset(seed)``/``act(obs, info)``.
+
+    :ivar source: the resolved ``--policy`` (:func:`tolman.agents.evaluate.policies.load_policy`).
+    """
+
+    step: int
+    source: Any
+    path: Path | None = None
 
 
 def learner_observation_space(space: gym.Space) -> gym.Space:
@@ -197,6 +220,18 @@ class ProbeRun:
             out.append(Transition(k, mode, int(nominal), min(actual, default=int(nominal)),
                                   max(actual, default=int(nominal))))
         return out
+
+    @property
+    def is_external(self) -> bool:
+        """Whether this is a ``tolman evaluate`` RUN_DIR (an :class:`ExternalRun`)."""
+        return False
+
+    def require_hidden_states(self, probe: str) -> None:
+        """Check that ``probe`` (one that needs LSTM hidden states or the PPO loss) can run on this run: always for
+        a trained run; see :class:`ExternalRun`.
+
+        :raises ValueError: one line naming the probe, before anything is written.
+        """
 
     # ------------------------------------------------------------------------------------------ loading
     def checkpoint_path(self, step: int) -> Path:
@@ -309,8 +344,132 @@ class ProbeRun:
         return sorted(chosen)
 
 
+#: What each probe that cannot run on a policy without a recurrent model needs.
+_NEEDS = {"rnn-distance": "LSTM hidden states", "map-decoding": "LSTM hidden states",
+          "sharpness": "a recurrent policy's PPO loss", "landscape": "a recurrent policy's PPO loss"}
+
+
+class ExternalRun(ProbeRun):
+    """A RUN_DIR written by ``tolman evaluate`` (see the module docstring), opened read-only.
+
+    :ivar checkpoints: ``(step, path)`` of each evaluated SB3 zip, or ``[(num_timesteps, None)]`` for a policy.
+    :ivar policy_spec: what ``tolman evaluate`` was given (``config.policy``, else ``config.checkpoints``).
+    """
+
+    def __init__(self, run_dir: Path, manifest: dict[str, Any], checkpoints: list[tuple[int, Path | None]],
+                 policy_spec: str) -> None:
+        super().__init__(run_dir, manifest, checkpoints)  # type: ignore[arg-type]
+        self.policy_spec = policy_spec
+        self._source: Any = None
+        self._recurrent: dict[Path, bool] = {}
+
+    @property
+    def is_external(self) -> bool:
+        return True
+
+    @cached_property
+    def _env_observation_space(self) -> gym.Space:
+        """The env's own observation space (``tolman evaluate`` accepts a model that stores it as is, too)."""
+        env = self.make_env()
+        try:
+            return env.observation_space
+        finally:
+            env.close()
+
+    def _is_recurrent(self, path: Path | None) -> bool:
+        if path is None:
+            return False
+        if path not in self._recurrent:
+            from tolman.agents.evaluate.policies import load_policy
+
+            try:
+                self._recurrent[path] = load_policy(str(path)).algo == "RecurrentPPO"
+            except ValueError:
+                self._recurrent[path] = False
+        return self._recurrent[path]
+
+    def require_hidden_states(self, probe: str) -> None:
+        """:raises ValueError: the run evaluated a policy, or an SB3 zip that is not there or holds no LSTM policy."""
+        if all(self._is_recurrent(path) for _, path in self.checkpoints):
+            return
+        raise ValueError(f"probe {probe}: {self.run_dir} is an external run (policy {self.policy_spec}) without a "
+                         f"recurrent SB3 checkpoint; this probe needs {_NEEDS.get(probe, 'hidden states / a loss')}")
+
+    def _policy_source(self) -> Any:
+        if self._source is None:
+            from tolman.agents.evaluate.policies import load_policy
+
+            try:
+                self._source = load_policy(self.policy_spec)
+            except ValueError as exc:
+                raise ValueError(f"RUN_DIR {self.run_dir}: cannot load the policy it evaluated ({exc}; paths are "
+                                 "relative to the directory tolman evaluate ran in)") from None
+        return self._source
+
+    def checkpoint_path(self, step: int) -> Path:
+        for s, path in self.checkpoints:
+            if s == step:
+                return path if path is not None else Path(self.policy_spec)
+        raise ValueError(f"{self.run_dir} has no checkpoint at step {step}; it has {self.steps}")
+
+    def load(self, checkpoint: int | Path) -> Any:
+        """An SB3 zip as a trained checkpoint (an :class:`Agent`, RecurrentPPO or PPO), a policy as an
+        :class:`ExternalAgent`."""
+        if isinstance(checkpoint, int):
+            self.checkpoint_path(checkpoint)  # raises for a step the run does not have
+            step, path = checkpoint, dict(self.checkpoints)[checkpoint]
+        else:
+            path = Path(checkpoint)
+            step = next((s for s, p in self.checkpoints if p == path), -1)
+        if path is None:
+            return ExternalAgent(step=step, source=self._policy_source())
+        if not path.is_file():
+            raise ValueError(f"RUN_DIR {self.run_dir}: its model {path} is not there (paths are relative to the "
+                             "directory tolman evaluate ran in)")
+        from tolman.agents.evaluate.policies import load_sb3_model
+
+        try:
+            with zipfile.ZipFile(path) as archive:
+                vecnormalize = read_vecnormalize(archive, check_archive(archive, MODEL_MEMBERS))
+            model = load_sb3_model(path, str(path))
+        except Exception as exc:
+            raise CheckpointError(f"checkpoint {path} is unreadable ({_one_line(exc)})") from None
+        obs_space, action_space = self.spaces
+        seen = model.observation_space
+        if seen not in (obs_space, self._env_observation_space) or model.action_space != action_space:
+            raise CheckpointError(
+                f"checkpoint {path} was trained on other spaces than {self.env_id} "
+                f"(observations {model.observation_space} vs {obs_space}, actions {model.action_space} vs "
+                f"{action_space})"
+            )
+        return Agent(step=step, path=path, model=model, vecnormalize=vecnormalize)
+
+
+def _external_checkpoints(run_dir: Path, manifest: dict[str, Any]) -> tuple[list[tuple[int, Path | None]], str]:
+    """An external run's ``(step, SB3 zip or None)`` entries and the policy spec it was evaluated with."""
+    config = manifest.get("config") or {}
+    policy, pattern = config.get("policy"), config.get("checkpoints")
+    step = int(manifest.get("num_timesteps") or config.get("steps") or 0)
+    if pattern:
+        from tolman.agents.evaluate.runner import checkpoint_series
+
+        try:
+            series = checkpoint_series(str(pattern))
+        except ValueError as exc:
+            raise ValueError(f"RUN_DIR {run_dir} is an external run of the models {pattern}, which cannot be read "
+                             f"now ({exc}; paths are relative to the directory tolman evaluate ran in)") from None
+        evaluated = set(manifest.get("checkpoints") or [])  # files the glob matched when the run was evaluated
+        return [(s, p) for s, p in series if not evaluated or p.name in evaluated], str(pattern)
+    if not policy:
+        raise ValueError(f"RUN_DIR {run_dir}: its manifest (trainer external) names neither config.policy nor "
+                         "config.checkpoints")
+    policy = str(policy)
+    return [(step, Path(policy) if policy.endswith(".zip") else None)], policy
+
+
 def load_run(run_dir: str | Path) -> ProbeRun:
-    """Open a RUN_DIR: its manifest and its checkpoints in step order (nothing is loaded yet).
+    """Open a RUN_DIR: its manifest and its checkpoints in step order (nothing is loaded yet); a ``tolman
+    evaluate`` RUN_DIR opens as an :class:`ExternalRun`.
 
     :raises ValueError: no ``manifest.json``, an unreadable one, or no ``checkpoints/step_<N>.zip``.
     """
@@ -325,6 +484,9 @@ def load_run(run_dir: str | Path) -> ProbeRun:
         manifest["env"]["id"]
     except (OSError, ValueError, KeyError, TypeError) as exc:
         raise ValueError(f"RUN_DIR {run_dir}: cannot read manifest.json ({_one_line(exc)})") from None
+    if manifest.get("trainer") == "external":
+        entries, spec = _external_checkpoints(run_dir, manifest)
+        return ExternalRun(run_dir, manifest, entries, spec)
     found = list_checkpoints(run_dir)
     if not found:
         raise ValueError(f"RUN_DIR {run_dir} has no checkpoints (checkpoints/step_<N>.zip)")

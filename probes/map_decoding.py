@@ -48,6 +48,7 @@ def probe(run: ProbeRun | str | Path, checkpoints: str = "all", *, dataset: Traj
         :func:`decoding_dataset` (``episodes``, ``seed``, ``split``).
     """
     run = as_run(run)
+    run.require_hidden_states("map-decoding")
     if dataset is None:
         dataset = decoding_dataset(run, episodes=episodes, seed=seed, split=split, progress=progress)
     check_compatible(dataset, run)
@@ -58,6 +59,7 @@ def decoding_dataset(run: ProbeRun, *, episodes: int = 40, seed: int = 0, split:
                      progress: bool = True) -> Trajectory:
     """The stored episodes of ``RUN_DIR/probes/decoding_episodes.npz`` when they match the request, else played
     by the newest valid checkpoint and stored."""
+    run.require_hidden_states("map-decoding")
     if episodes < 2:
         raise ValueError(f"--episodes must be >= 2 (decoding holds out whole episodes), got {episodes}")
     path = run.probe_dir / "decoding_episodes.npz"
@@ -95,6 +97,7 @@ def random_init_agent(agent: Agent, seed: int) -> Agent:
 def map_decoding(run: ProbeRun, dataset: Trajectory, steps: Sequence[int], *, folds: int = 5, seed: int = 0,
                  progress: bool = True) -> list[dict[str, Any]]:
     """Rows for the random-init reference (step 0) and every loadable checkpoint; writes the CSV and the plot."""
+    run.require_hidden_states("map-decoding")
     if dataset.obs is None:
         raise ValueError("map-decoding needs episodes with observations")
     if folds < 2:

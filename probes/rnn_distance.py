@@ -44,6 +44,7 @@ def probe(run: ProbeRun | str | Path, checkpoints: str = "all", *, trajectory: T
         None: ``RUN_DIR/probes/trajectory.npz``, recorded with ``seed`` when absent.
     """
     run = as_run(run)
+    run.require_hidden_states("rnn-distance")
     if not isinstance(trajectory, Trajectory):
         trajectory = trajectory_for(run, trajectory, seed=seed, progress=progress)
     return rnn_distance(run, trajectory, run.select(checkpoints), progress=progress, keep_states=keep_states)
@@ -52,6 +53,7 @@ def probe(run: ProbeRun | str | Path, checkpoints: str = "all", *, trajectory: T
 def rnn_distance_rows(run: ProbeRun, trajectory: Trajectory, steps: Sequence[int], *, progress: bool = True,
                       keep_states: bool = True) -> tuple[list[dict[str, Any]], dict[str, np.ndarray]]:
     """Rows ``step, mean_distance, n_steps`` per loadable checkpoint, and the states ``h_<step>``/``c_<step>``."""
+    run.require_hidden_states("rnn-distance")
     if trajectory.obs is None or trajectory.n_steps < 2:
         raise ValueError("--trajectory: rnn-distance needs a trajectory of at least 2 steps with observations")
     rows, states = [], {}

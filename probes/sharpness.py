@@ -36,6 +36,7 @@ def probe(run: ProbeRun | str | Path, checkpoints: str = "all", *, rho: float = 
 def sharpness_rows(run: ProbeRun, steps: Sequence[int], *, rho: float = RHO, batch: BatchSettings = DEFAULT_BATCH,
                    term: str = "loss", progress: bool = True) -> list[dict[str, Any]]:
     """One row per loadable checkpoint; writes the CSV and the plot into ``RUN_DIR/probes``."""
+    run.require_hidden_states("sharpness")
     if term not in TERMS:
         raise ValueError(f"--term must be one of {', '.join(TERMS)}, got {term!r}")
     if not rho >= 0:

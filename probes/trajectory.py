@@ -27,11 +27,11 @@ from tqdm import tqdm
 
 from tolman.agents.rundir.files import json_default
 from tolman.atomic import write_bytes_atomic
-from tolman.probes.loader import Agent, ProbeRun, warn
+from tolman.probes.loader import Agent, ExternalAgent, ProbeRun, warn
 from tolman.validation import positive_int
 
-__all__ = ["Episode", "PolicyStepper", "Trajectory", "check_compatible", "parse_steps_range", "play_episodes",
-           "record_trajectory"]
+__all__ = ["Episode", "ExternalStepper", "PolicyStepper", "Trajectory", "check_compatible", "parse_steps_range",
+           "play_episodes", "record_trajectory"]
 
 #: Steps after which an episode is cut even without a TimeLimit (no registered env comes near it).
 MAX_EPISODE_STEPS = 100_000
@@ -176,7 +176,7 @@ class PolicyStepper:
 
     The distribution comes from ``policy.get_distribution`` with the actor's LSTM state and the episode-start
     flag, exactly what ``model.predict`` computes; only the sampling uses ``generator`` instead of torch's
-    global RNG.
+    global RNG. A model without an LSTM (a PPO zip an external run evaluated) gets ``get_distribution(obs)``.
     """
 
     def __init__(self, agent: Agent, seed: int, deterministic: bool = False) -> None:
@@ -189,30 +189,60 @@ class PolicyStepper:
         self.state: tuple[torch.Tensor, torch.Tensor] | None = None
         self.policy.set_training_mode(False)
 
-    def act(self, obs: Any, episode_start: bool) -> int:
+    def act(self, obs: Any, episode_start: bool, info: dict[str, Any] | None = None) -> int:
         obs_t = self.agent.obs_tensor(obs)
-        if self.state is None:
+        recurrent = hasattr(self.policy, "lstm_hidden_state_shape")
+        if self.state is None and recurrent:
             self.state = self.agent.zero_state()
         with torch.no_grad():
-            dist, self.state = self.policy.get_distribution(
-                obs_t, self.state, torch.tensor([float(episode_start)], dtype=torch.float32))
+            if recurrent:
+                dist, self.state = self.policy.get_distribution(
+                    obs_t, self.state, torch.tensor([float(episode_start)], dtype=torch.float32))
+            else:
+                dist = self.policy.get_distribution(obs_t)
             probs = dist.distribution.probs.reshape(-1)
             if self.deterministic:
                 return int(torch.argmax(probs))
             return int(torch.multinomial(probs, 1, generator=self.generator))
 
 
-def play_episodes(agent: Agent, env: gym.Env, n_episodes: int, seed: int, *, deterministic: bool = False,
-                  keep_obs: bool = True, stop: Callable[[list[Episode]], bool] | None = None) -> list[Episode]:
+class ExternalStepper:
+    """Steps an external run's policy (:class:`~tolman.probes.loader.ExternalAgent`) one observation at a time,
+    through ``tolman evaluate``'s own actor (:class:`~tolman.agents.evaluate.policies.LaneActor`, one lane): a fresh
+    policy object, ``reset(seed + k)`` before the ``k``-th episode's first ``act(obs, info)``, its actions checked
+    against the action space."""
+
+    def __init__(self, agent: ExternalAgent, env: gym.Env, seed: int) -> None:
+        from tolman.agents.evaluate.policies import LaneActor
+
+        if not isinstance(env.action_space, spaces.Discrete):
+            raise ValueError(f"probes need a Discrete action space, got {env.action_space}")
+        source = agent.source
+        policies = source.policies(1, env.observation_space, env.action_space)
+        self.actor = LaneActor(policies, env.action_space, seed, source.spec)
+
+    def act(self, obs: Any, episode_start: bool, info: dict[str, Any] | None = None) -> int:
+        batch = {k: np.asarray(v)[None] for k, v in obs.items()} if isinstance(obs, dict) else np.asarray(obs)[None]
+        return int(self.actor.act(batch, np.array([episode_start]), [dict(info or {})])[0])
+
+
+def play_episodes(agent: Agent | ExternalAgent, env: gym.Env, n_episodes: int, seed: int, *,
+                  deterministic: bool = False, keep_obs: bool = True,
+                  stop: Callable[[list[Episode]], bool] | None = None) -> list[Episode]:
     """Play ``n_episodes`` (fewer if ``stop(episodes)`` says so) from ``env`` seeded once with ``seed``; the
-    policy samples with a generator seeded with ``seed`` too."""
-    stepper = PolicyStepper(agent, seed, deterministic)
+    policy samples with a generator seeded with ``seed`` too. An external run's policy
+    (:class:`ExternalStepper`) is reset with ``seed + k`` before episode ``k`` and gets each step's ``info``."""
+    stepper: PolicyStepper | ExternalStepper
+    if isinstance(agent, ExternalAgent):
+        stepper = ExternalStepper(agent, env, seed)
+    else:
+        stepper = PolicyStepper(agent, seed, deterministic)
     episodes: list[Episode] = []
     for i in range(n_episodes):
         obs, info = env.reset(seed=seed) if i == 0 else env.reset()
         ep = Episode([], [], [], [], [], [], np.zeros(2), False)
         for t in range(MAX_EPISODE_STEPS):
-            action = stepper.act(obs, t == 0)
+            action = stepper.act(obs, t == 0, info)
             ep.add_step(obs, action, info, keep_obs=keep_obs)
             obs, _, terminated, truncated, info = env.step(action)
             if terminated or truncated:
