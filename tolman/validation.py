@@ -2,14 +2,14 @@
 
 from __future__ import annotations
 
+import json
 import os
-import subprocess
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-__all__ = ["git_tracked", "non_negative_seed", "output_dir", "output_file", "positive_int"]
+__all__ = ["json_object", "non_negative_seed", "output_dir", "output_file", "positive_int"]
 
 
 def positive_int(name: str, value: Any, *, allow_zero: bool = False, maximum: int | None = None) -> int:
@@ -75,14 +75,17 @@ def output_dir(flag: str, path: str | os.PathLike[str]) -> Path:
     return path
 
 
-def git_tracked(path: str | os.PathLike[str]) -> bool:
-    """Whether ``path`` is a file tracked by the git work tree it lies in (False outside one, or without git)."""
-    path = Path(path).resolve()
-    if not path.parent.is_dir():
-        return False
+def json_object(flag: str, text: str | None) -> dict[str, Any]:
+    """``text`` (a flag's JSON, e.g. ``--env-kwargs``) as a dict; ``{}`` for None or empty.
+
+    :raises ValueError: naming ``flag``: not JSON, or not a JSON object.
+    """
+    if not text:
+        return {}
     try:
-        out = subprocess.run(["git", "ls-files", "--error-unmatch", "--", path.name], cwd=path.parent,
-                             capture_output=True, timeout=10)
-    except (OSError, subprocess.SubprocessError):
-        return False
-    return out.returncode == 0
+        value = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"{flag} is not valid JSON: {exc}") from None
+    if not isinstance(value, dict):
+        raise ValueError(f"{flag} must be a JSON object, got {text!r}")
+    return value

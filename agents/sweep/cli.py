@@ -4,7 +4,6 @@
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 from typing import Any
 
@@ -25,7 +24,7 @@ from tolman.agents.sweep.grid import (
 from tolman.agents.sweep.probes import SWEEP_PROBES, parse_probes
 from tolman.agents.sweep.runner import BUSY_POLICIES, format_duration, plan, run_sweep
 from tolman.schedules import Schedule, parse_steps
-from tolman.validation import positive_int
+from tolman.validation import json_object, positive_int
 
 __all__ = ["add_sweep_parser", "build_trials", "run_sweep_command"]
 
@@ -33,15 +32,8 @@ _SIGNAL_EXIT = {"SIGINT": 130, "SIGTERM": 143}
 
 
 def _env_kwargs(text: str | None) -> dict[str, Any] | None:
-    if text is None:
-        return None
-    try:
-        value = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise ValueError(f"--env-kwargs is not valid JSON: {exc}") from None
-    if not isinstance(value, dict):
-        raise ValueError(f"--env-kwargs must be a JSON object, got {text!r}")
-    return value
+    """``--env-kwargs`` as a dict; None when not given (the preset's own then apply)."""
+    return None if text is None else json_object("--env-kwargs", text)
 
 
 def build_trials(args: argparse.Namespace) -> tuple[list[Trial], Preset | None, dict[str, Schedule]]:

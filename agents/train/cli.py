@@ -3,12 +3,12 @@
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 from typing import Any
 
 from tolman.schedules import parse_steps
+from tolman.validation import json_object
 
 __all__ = ["add_train_parser", "run_train"]
 
@@ -73,14 +73,7 @@ def run_train(args: argparse.Namespace) -> int:
     from tolman.agents.train.vec_env_guard import EnvWorkerDied
 
     steps = _steps("--steps", args.steps)
-    env_kwargs: dict[str, Any] = {}
-    if args.env_kwargs:
-        try:
-            env_kwargs = json.loads(args.env_kwargs)
-        except json.JSONDecodeError as exc:
-            raise ValueError(f"--env-kwargs is not valid JSON: {exc}") from None
-        if not isinstance(env_kwargs, dict):
-            raise ValueError(f"--env-kwargs must be a JSON object, got {args.env_kwargs!r}")
+    env_kwargs = json_object("--env-kwargs", args.env_kwargs)
     config = TrainConfig(
         env_id=args.env,
         schedule=args.schedule,
