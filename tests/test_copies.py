@@ -33,3 +33,17 @@ def test_an_s2d_run_that_repeats_only_sparse_is_flagged_until_it_diverges(tmp_pa
     assert until == {("sparse", 0): "", ("s2d-c1", 0): 67, ("s2d-c1", 1): ""}
     report = markdown(build_board(runs, reps=200).rows, [], runs=runs)
     assert "| Tolman-CrossMaze-v0__s2d-c1__s0 | s2d-c1 | 0 | 10 | – | 67 |" in report
+
+
+def test_the_leaderboard_command_writes_the_copies_section(tmp_path: Path) -> None:
+    """The CLI builds the Markdown from runs.csv's rows, copy flags included (they were computed but never
+    reached ``tolman leaderboard --md``)."""
+    from tolman.cli import main as cli_main
+
+    original = fake_run(tmp_path / "runs", "dense", 0, [0.0, 0.5, 0.9])
+    shutil.copytree(original, tmp_path / "runs" / "copy-of-dense")
+    md = tmp_path / "out" / "leaderboard.md"
+    assert cli_main(["leaderboard", str(tmp_path / "runs"), "-o", str(tmp_path / "out" / "leaderboard.csv"),
+                     "--md", str(md), "--reps", "200"]) == 0
+    text = md.read_text()
+    assert "## Runs that are copies" in text and "copy-of-dense" in text

@@ -112,7 +112,7 @@ def run_leaderboard(args: argparse.Namespace) -> int:
     note += _pooled_note(runs, "num_timesteps", "trained steps", "--pool-trained-steps", within="steps")
     from tolman.agents.leaderboard.report import markdown, plot_curves, plot_profiles
 
-    text = markdown(board.rows, board.poi, note)
+    text = markdown(board.rows, board.poi, note, runs=runs)  # runs: the copies section (identical_to, ...)
     print(text)
     written = [runs_csv, curves_csv] if not tables else []
     written += [out, poi_csv, paper_csv]
