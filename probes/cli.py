@@ -37,10 +37,10 @@ def _runs(args: argparse.Namespace) -> list[ProbeRun]:
     import torch
 
     from tolman.probes.loader import load_run, warn
-    from tolman.validation import non_negative_seed, output_dir, positive_int
+    from tolman.validation import output_dir, positive_int
 
     positive_int("--torch-threads", args.torch_threads)
-    non_negative_seed("--seed", args.seed)
+    positive_int("--seed", args.seed, allow_zero=True)
     for flag in ("episodes", "max_episodes", "bins_per_cell", "resolution", "batch_envs", "batch_steps"):
         if getattr(args, flag, None) is not None:
             positive_int("--" + flag.replace("_", "-"), getattr(args, flag))

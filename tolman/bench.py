@@ -21,7 +21,7 @@ from tqdm import tqdm
 
 from tolman.atomic import write_csv_atomic
 from tolman.registry import check_ids, env_accepts, env_ids, get_spec
-from tolman.validation import non_negative_seed, output_file, positive_int
+from tolman.validation import output_file, positive_int
 
 #: Other benches, as (module, function taking the ``bench`` subparsers): they live next to what they measure.
 BENCHES: tuple[tuple[str, str], ...] = (
@@ -118,7 +118,7 @@ def _report(rows: Sequence[object], csv_path: Path) -> int:
 def _run_envs(args: argparse.Namespace) -> int:
     ids = check_ids(args.ids) if args.ids else env_ids()
     steps = positive_int("--steps", args.steps)
-    non_negative_seed("--seed", args.seed)
+    positive_int("--seed", args.seed, allow_zero=True)
     sizes = [parse_size(s) for s in args.obs] if args.obs else [None]
     jobs = [(i, s) for i in ids for s in sizes]
     rows = [measure_env_speed(i, steps, s, args.seed) for i, s in tqdm(jobs, desc="bench envs", unit="env")]
@@ -248,7 +248,7 @@ def measure_horizon(env_id: str, episodes: int, seed: int = 0,
 def _run_horizon(args: argparse.Namespace) -> int:
     ids = check_ids(args.ids) if args.ids else env_ids()
     episodes = positive_int("--episodes", args.episodes)
-    non_negative_seed("--seed", args.seed)
+    positive_int("--seed", args.seed, allow_zero=True)
     limits = [positive_int("--limits", limit) for limit in args.limits]
     rows = [r for i in ids for r in measure_horizon(i, episodes, args.seed, limits)]
     return _report(rows, args.csv)

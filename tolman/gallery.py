@@ -17,7 +17,7 @@ from tqdm import tqdm
 from tolman.atomic import write_bytes_atomic, write_text_atomic
 from tolman.registry import check_ids, env_constructor, env_ids, get_spec, specs
 from tolman.spec import MazeSpec
-from tolman.validation import non_negative_seed, output_dir
+from tolman.validation import output_dir, positive_int
 
 #: The sections every env docstring must have, in order (Gymnasium's documentation layout).
 DOC_SECTIONS = ("Description", "Action Space", "Observation Space", "Rewards", "Starting State", "Episode End",
@@ -103,7 +103,7 @@ def env_docs_markdown(ids: Sequence[str] | None = None) -> str:
 
 def _run(args: argparse.Namespace) -> int:
     ids = check_ids(args.ids) if args.ids else env_ids()
-    non_negative_seed("--seed", args.seed)
+    positive_int("--seed", args.seed, allow_zero=True)
     output_dir("--out", args.out)
     if (args.out.parent / "envs.md").is_dir():
         raise ValueError(f"--out: {args.out.parent / 'envs.md'} (written beside --out) is a directory")

@@ -9,7 +9,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["json_object", "non_negative_seed", "output_dir", "output_file", "positive_int"]
+__all__ = ["json_object", "output_dir", "output_file", "positive_int"]
 
 
 def positive_int(name: str, value: Any, *, allow_zero: bool = False, maximum: int | None = None) -> int:
@@ -23,16 +23,6 @@ def positive_int(name: str, value: Any, *, allow_zero: bool = False, maximum: in
         raise ValueError(f"{name} must be {'a non-negative' if allow_zero else 'a positive'} int, got {value!r}")
     if maximum is not None and value > maximum:
         raise ValueError(f"{name} must be at most {maximum}, got {value!r}")
-    return int(value)
-
-
-def non_negative_seed(name: str, value: Any) -> int:
-    """``value`` as a seed: an int >= 0 (numpy's and Gymnasium's seeding refuse negatives).
-
-    :raises ValueError: naming ``name``.
-    """
-    if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 0:
-        raise ValueError(f"{name} must be a non-negative int, got {value!r}")
     return int(value)
 
 

@@ -22,24 +22,31 @@ import numpy as np
 from tolman.geometry import MeshData
 
 
+@contextmanager
+def _silenced(fd: int) -> Iterator[None]:
+    """Silence a C-level file descriptor (1 or 2): PyBullet's C module prints banners there, past Python's
+    ``sys.stdout`` / ``sys.stderr``."""
+    (sys.stdout if fd == 1 else sys.stderr).flush()
+    try:
+        saved = os.dup(fd)
+    except OSError:  # no real stream (some notebook kernels): nothing to silence
+        yield
+        return
+    try:
+        with open(os.devnull, "w") as devnull:
+            os.dup2(devnull.fileno(), fd)
+            yield
+    finally:
+        os.dup2(saved, fd)
+        os.close(saved)
+
+
 def _import_pybullet() -> tuple[Any, Any]:
-    """``pybullet`` and ``pybullet_utils.bullet_client``, imported with fd 2 silenced: the C module prints
-    "pybullet build time: ..." there at import, which every ``tolman`` command then showed."""
-    sys.stderr.flush()
-    try:
-        saved = os.dup(2)
-    except OSError:  # no real stderr: nothing to silence
-        saved = None
-    try:
-        if saved is not None:
-            with open(os.devnull, "w") as devnull:
-                os.dup2(devnull.fileno(), 2)
+    """``pybullet`` and ``pybullet_utils.bullet_client``; the C module prints "pybullet build time: ..." on fd 2 at
+    import, which every ``tolman`` command then showed."""
+    with _silenced(2):
         import pybullet
         from pybullet_utils import bullet_client as client
-    finally:
-        if saved is not None:
-            os.dup2(saved, 2)
-            os.close(saved)
     return pybullet, client
 
 
@@ -58,30 +65,13 @@ _EYE_NUDGE = (7.548776662e-5, 5.698402910e-5)
 _MESH_ARGS: dict[tuple[tuple, ...], tuple[tuple, ...]] = {}
 
 
-@contextmanager
-def _quiet_stdout() -> Iterator[None]:
-    """Silence the C-level banner PyBullet prints on connect (one line per env is noise in vector envs)."""
-    try:
-        fd = os.dup(1)
-    except OSError:  # no real stdout (some notebook kernels): nothing to silence
-        yield
-        return
-    try:
-        with open(os.devnull, "w") as devnull:
-            os.dup2(devnull.fileno(), 1)
-            yield
-    finally:
-        os.dup2(fd, 1)
-        os.close(fd)
-
-
 class World:
     """A DIRECT PyBullet client holding the scene of one env."""
 
     def __init__(self, renderer: str = "tiny") -> None:
         if renderer not in RENDERERS:
             raise ValueError(f"renderer must be one of {RENDERERS}, got {renderer!r}")
-        with _quiet_stdout():
+        with _silenced(1):  # the banner PyBullet prints on connect: noise, once per env
             self.client = bullet_client.BulletClient(connection_mode=pb.DIRECT)
         self.renderer_flag = pb.ER_TINY_RENDERER
         self.renderer = "tiny"
@@ -97,7 +87,7 @@ class World:
         egl = pkgutil.get_loader("eglRenderer")
         plugin = -1
         if egl is not None:
-            with _quiet_stdout():
+            with _silenced(1):  # the plugin's own banner
                 plugin = self.client.loadPlugin(egl.get_filename(), "_eglRendererPlugin")
         if plugin < 0:
             warnings.warn("renderer='egl': the EGL plugin could not be loaded; falling back to TinyRenderer",
