@@ -239,8 +239,8 @@ def evaluate_agent(
     """
     from tolman.agents.rundir.git_state import git_info
     from tolman.agents.train.envs import check_env_id
-    from tolman.agents.train.evaluation import EVAL_COLUMNS, HeldOutEvaluator, env_episode_limit
-    from tolman.agents.train.manifest import MANIFEST_FORMAT, hardware_info, now_iso, package_versions
+    from tolman.agents.train.evaluation import EVAL_COLUMNS, HeldOutEvaluator
+    from tolman.agents.train.manifest import MANIFEST_FORMAT, eval_env_record, hardware_info, now_iso, package_versions
 
     if (policy is None) == (checkpoints is None):
         raise ValueError("give one of --policy or --checkpoints")
@@ -289,10 +289,6 @@ def evaluate_agent(
 
     evaluator = HeldOutEvaluator.for_run(bare, run_kwargs, episodes=episodes, deterministic=deterministic,
                                          run_seed=seed, csv_path=out / "eval.csv")
-    split = evaluator.split
-    if split.split == "train":
-        print(f"tolman: warning: {bare} has no held-out eval split; evaluating on the training env "
-              "(recorded as eval_env.eval_on_training_env in the manifest)", file=sys.stderr)
     started = now_iso()
     manifest: dict[str, Any] = {
         "format": MANIFEST_FORMAT,
@@ -300,9 +296,8 @@ def evaluate_agent(
         "trainer": "external",
         "policy": source.description,
         "config": config,
-        "env": {"id": bare, "kwargs": run_kwargs, "max_episode_steps": env_episode_limit(bare, run_kwargs)},
-        "eval_env": {"id": split.env_id, "kwargs": {**run_kwargs, **split.kwargs}, "split": split.split,
-                     "eval_on_training_env": split.split == "train"},
+        "env": {"id": bare, "kwargs": run_kwargs, "max_episode_steps": evaluator.max_episode_steps},
+        "eval_env": eval_env_record(evaluator.split, run_kwargs),
         "evaluation": evaluator.protocol.to_dict(),
         "schedule": schedule_info,
         "seed": seed,

@@ -79,10 +79,17 @@ def flag_copies(rows: Sequence[dict[str, Any]], manifests: Sequence[Mapping[str,
         return tuple(str(row[k]) for k in ("env", "kwargs", "split", "recipe", "steps", "seed"))
 
     sparse = {identity(r): r for r, m in zip(rows, manifests, strict=True) if _is_only_sparse(m)}
+    read: dict[str, dict[int, list[dict[str, str]]]] = {}  # each eval.csv parsed once, however many S2D runs share it
+
+    def evaluations(row: Mapping[str, Any]) -> dict[int, list[dict[str, str]]]:
+        if row["run_dir"] not in read:
+            read[row["run_dir"]] = _evaluations(Path(row["run_dir"]))
+        return read[row["run_dir"]]
+
     for row in rows:
         row["same_as_sparse_until"] = ""
         stages = [s for s in str(row.get("stages") or "").split(">") if s]
         baseline = sparse.get(identity(row))
         if baseline is not None and is_sparse_to_dense(stages):
-            until = _same_until(_evaluations(Path(row["run_dir"])), _evaluations(Path(baseline["run_dir"])))
+            until = _same_until(evaluations(row), evaluations(baseline))
             row["same_as_sparse_until"] = "" if until is None else until

@@ -27,6 +27,7 @@ env ended it is *unfinished*; it counts as a failure at the env's full limit, as
 from __future__ import annotations
 
 import math
+import sys
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -343,8 +344,12 @@ class HeldOutEvaluator:
     ) -> HeldOutEvaluator:
         """The evaluator of a run on the registered ``env_id`` with training ``env_kwargs``: the spec's held-out
         split (:func:`~tolman.agents.train.envs.eval_split_for`), the run's episode limit
-        (:func:`env_episode_limit`), its held-out goal, and the episodes of :func:`eval_seed` of ``run_seed``."""
+        (:func:`env_episode_limit`), its held-out goal, and the episodes of :func:`eval_seed` of ``run_seed``; warns
+        when the env has no held-out split."""
         split = eval_split_for(env_id)
+        if split.split == "train":  # resolved, so env_id is filled in: the label says it
+            print(f"tolman: warning: {env_id} has no held-out eval split; evaluating on the training env "
+                  "(recorded as eval_env.eval_on_training_env in the manifest)", file=sys.stderr)
         return cls(split, env_kwargs, max_episode_steps=env_episode_limit(env_id, env_kwargs), episodes=episodes,
                    deterministic=deterministic, seed=eval_seed(run_seed), csv_path=csv_path, rows=rows,
                    held_out_goal=split.held_out_goal(env_id, env_kwargs))

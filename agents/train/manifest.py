@@ -21,7 +21,7 @@ if TYPE_CHECKING:
     from tolman.agents.train.resume import ResumePoint
     from tolman.schedules import Schedule
 
-__all__ = ["MANIFEST_FORMAT", "SWITCH_RULE", "hardware_info", "initial_manifest", "now_iso",
+__all__ = ["MANIFEST_FORMAT", "SWITCH_RULE", "eval_env_record", "hardware_info", "initial_manifest", "now_iso",
            "package_versions"]
 
 #: Version of the manifest schema below; bump it when a key changes meaning.
@@ -74,6 +74,13 @@ def hardware_info(device: str) -> dict[str, Any]:
         "device": device,
         "platform": platform.platform(),
     }
+
+
+def eval_env_record(split: EvalSplit, env_kwargs: dict[str, Any]) -> dict[str, Any]:
+    """The manifest's ``eval_env``: where a run with training ``env_kwargs`` is evaluated (trained and
+    ``tolman evaluate`` runs alike)."""
+    return {"id": split.env_id, "kwargs": {**env_kwargs, **split.kwargs}, "split": split.split,
+            "eval_on_training_env": split.split == "train"}
 
 
 def initial_manifest(
@@ -131,8 +138,7 @@ def initial_manifest(
         "run_name": point.run_dir.name,
         "config": dict(identity),
         "env": {"id": env_id, "kwargs": env_kwargs, "max_episode_steps": max_episode_steps},
-        "eval_env": {"id": eval_split.env_id, "kwargs": {**env_kwargs, **eval_split.kwargs},
-                     "split": eval_split.split, "eval_on_training_env": eval_split.split == "train"},
+        "eval_env": eval_env_record(eval_split, env_kwargs),
         "evaluation": evaluation.to_dict(),
         "schedule": {"spec": cfg.schedule, **schedule.to_dict(), "switch_rule": SWITCH_RULE,
                      "stage_modes_by_step": [[0, schedule.stages[0]],

@@ -218,10 +218,6 @@ def _begin_session(
         deterministic=bool(recipe.eval["deterministic"]), run_seed=cfg.seed, csv_path=point.run_dir / "eval.csv",
         rows=point.eval_rows(),
     )
-    split = evaluator.split
-    if split.split == "train":
-        print(f"tolman: warning: {env_id} has no held-out eval split; evaluating on the training env "
-              "(recorded as eval_env.eval_on_training_env in the manifest)", file=sys.stderr)
     run = _Run(cfg, schedule, point.run_dir, evaluator)
     run.session = {"started_at": now_iso(), "start_step": point.start, "end_step": point.start, "steps_per_s": None,
                    "git": git_info(), "versions": package_versions()}
@@ -229,7 +225,7 @@ def _begin_session(
     run.manifest = initial_manifest(
         cfg, identity=run_identity(cfg), env_id=env_id, env_kwargs=env_kwargs,
         max_episode_steps=evaluator.max_episode_steps,
-        eval_split=split, evaluation=evaluator.protocol, schedule=schedule, recipe=recipe, n_envs=n_envs,
+        eval_split=evaluator.split, evaluation=evaluator.protocol, schedule=schedule, recipe=recipe, n_envs=n_envs,
         device=device, point=point, session=run.session,
     )
     run.write_manifest()
@@ -325,8 +321,7 @@ def _callbacks(run: _Run, recipe: Recipe, point: ResumePoint, extra: Sequence[Ba
         # evaluating at its checkpoint step (up to 60k env steps in the mazes per resume), unless the grid point at
         # or before it was never evaluated (a stop lands at a rollout start before that start's evaluation).
         grid = point.start // eval_every * eval_every
-        evaluated = [int(r["step"]) for r in point.eval_rows()]
-        due = not any(step >= grid for step in evaluated) and not run.evaluator.has_step(point.start)
+        due = not any(int(r["step"]) >= grid for r in run.evaluator.rows)  # the rows eval.csv kept, read once
         hooks.append(EveryStepsCallback(max(eval_every, 1), run.evaluate, at_start=due))
     earlier = (point.ckpt.state.get("diagnostics") or {}).get("goal_arrivals") if point.ckpt else None
     run.diagnostics_cb = TrainingDiagnostics(int(run.manifest["n_envs"]), earlier)
