@@ -11,7 +11,7 @@ A **preset** is a YAML file in ``agents/sweep/presets/`` (``smoke``, ``laptop``,
     cpus_per_trial: 1                      # default for --cpus-per-trial
     env_kwargs: {obs_width: 24}            # every trial's env kwargs; not part of the trial name
     train: {eval_every: 1024}              # TrainConfig fields for every trial (see TRAIN_OPTIONS)
-    probes: [sharpness]                    # probes run on each trial's final checkpoint (sweep_probes.py)
+    probes: [sharpness]                    # probes run on each trial's final checkpoint (probes.py)
     grid:                                  # groups, each its own envs x schedules x seeds
       - envs: [Tolman/RoomSeen-v0, {id: Tolman/CrossMaze-v0, kwargs: {held_out_goal: 2}}]
         schedules: [sparse, dense, s2d-c1] # or "all"
@@ -30,13 +30,16 @@ import re
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import yaml
 
 from tolman.agents.sweep.probes import parse_probes
 from tolman.schedules import BUILTIN_SCHEDULES, Schedule, parse_steps
 from tolman.validation import positive_int
+
+if TYPE_CHECKING:
+    from tolman.agents.train.recipes import Recipe
 
 __all__ = ["PRESETS", "TRAIN_OPTIONS", "Group", "Preset", "Trial", "env_label", "expand", "load_preset", "override",
            "parse_env_list", "parse_schedules", "parse_seeds", "preset_path", "trial_name", "validate"]
@@ -457,7 +460,7 @@ def validate(trials: Sequence[Trial]) -> dict[str, Schedule]:
 
     bare: dict[str, str] = {}
     parsed: dict[tuple[str, str, int], Schedule] = {}
-    recipes: set[tuple[str, str]] = set()
+    recipes: dict[tuple[str, str], Recipe] = {}
     resolved: dict[str, Schedule] = {}
     for trial in trials:
         if trial.env_id not in bare:
@@ -468,34 +471,34 @@ def validate(trials: Sequence[Trial]) -> dict[str, Schedule]:
             if key not in parsed:
                 parsed[key] = schedule_for_env(trial.schedule, env, trial.steps)
             if (env, trial.recipe) not in recipes:
-                load_recipe(trial.recipe, env)
-                recipes.add((env, trial.recipe))
+                recipes[(env, trial.recipe)] = load_recipe(trial.recipe, env)
         except ValueError as exc:
             raise ValueError(f"trial {trial.name}: {exc}") from None
         resolved[trial.name] = parsed[key]
-    _check_env_kwargs(trials, bare, resolved)
+    _check_env_kwargs(trials, bare, resolved, recipes)
     return resolved
 
 
-def _check_env_kwargs(trials: Sequence[Trial], bare: Mapping[str, str], resolved: Mapping[str, Schedule]) -> None:
+def _check_env_kwargs(trials: Sequence[Trial], bare: Mapping[str, str], resolved: Mapping[str, Schedule],
+                      recipes: Mapping[tuple[str, str], Recipe]) -> None:
     """Build each distinct env of ``trials`` (id, recipe and kwargs) once in this process, as ``tolman train`` does
     before its first file: a kwarg the env refuses fails here, not in every trial's worker.
 
     :raises ValueError: the env's own error (an unknown key: gym.make's TypeError), naming ``--env-kwargs`` and
         the trial.
     """
+    from tolman.agents.rundir.files import canonical_json
     from tolman.agents.train.envs import learner_env_kwargs
-    from tolman.agents.train.recipes import load_recipe
     from tolman.agents.train.trainer import check_env_builds
 
     seen: set[tuple[str, str, str]] = set()
     for trial in trials:
         env, kwargs = bare[trial.env_id], trial.all_env_kwargs
-        key = (env, trial.recipe, json.dumps(kwargs, sort_keys=True, default=str))
+        key = (env, trial.recipe, canonical_json(kwargs))
         if key in seen:
             continue
         seen.add(key)
-        recipe = load_recipe(trial.recipe, env)
+        recipe = recipes[(env, trial.recipe)]  # loaded once by validate()
         final = learner_env_kwargs(env, recipe.gamma, recipe.env_kwargs, kwargs)
         try:
             check_env_builds(env, {**final, "reward": resolved[trial.name].stages[0]})
