@@ -18,8 +18,8 @@ from stable_baselines3.common.logger import KVWriter
 from tolman.agents.rundir.files import atomic_write_csv
 from tolman.agents.train.evaluation import evaluate  # re-exported: the episode runner now lives with evaluation
 
-__all__ = ["AtomicCSVWriter", "EveryStepsCallback", "ProgressCallback", "StopFlagCallback", "TrainingDiagnostics",
-           "evaluate"]
+__all__ = ["AtomicCSVWriter", "EveryStepsCallback", "ProgressCallback", "StopAtRolloutBoundary", "StopRequested",
+           "TrainingDiagnostics", "evaluate"]
 
 
 class AtomicCSVWriter(KVWriter):
@@ -83,15 +83,30 @@ class EveryStepsCallback(BaseCallback):
         return True
 
 
-class StopFlagCallback(BaseCallback):
-    """Stop ``learn()`` at the next step once ``flag()`` is true (SIGTERM/SIGINT handler sets it)."""
+class StopRequested(Exception):
+    """Raised at a rollout start once a stop was requested: ends ``learn()`` on the rollout grid."""
+
+
+class StopAtRolloutBoundary(BaseCallback):
+    """Once ``flag()`` is true (the SIGTERM/SIGINT handler sets it), end ``learn()`` at the next rollout start,
+    before any env step of it, by raising :class:`StopRequested`.
+
+    A stop mid-rollout (SB3's ``on_step`` returning False) would leave ``num_timesteps`` off the rollout grid and
+    drop the partial rollout's samples untrained; a run resumed from there would end ``start % rollout`` steps past
+    (or short of) the step an uninterrupted run ends at. First among the hooks, so that no periodic evaluation or
+    checkpoint starts after the request (a resume runs an evaluation that fell due here).
+    """
 
     def __init__(self, flag: Callable[[], bool]) -> None:
         super().__init__()
         self.flag = flag
 
+    def _on_rollout_start(self) -> None:
+        if self.flag():
+            raise StopRequested
+
     def _on_step(self) -> bool:
-        return not self.flag()
+        return True
 
 
 class ProgressCallback(BaseCallback):

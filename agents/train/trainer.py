@@ -56,6 +56,8 @@ from tolman.agents.train.callbacks import (
     AtomicCSVWriter,
     EveryStepsCallback,
     ProgressCallback,
+    StopAtRolloutBoundary,
+    StopRequested,
     TrainingDiagnostics,
 )
 from tolman.agents.train.config import TrainConfig, budget_timesteps
@@ -331,38 +333,13 @@ def _callbacks(run: _Run, recipe: Recipe, point: ResumePoint, extra: Sequence[Ba
     return hooks
 
 
-class _StopRequested(Exception):
-    """Raised at a rollout start once a stop was requested: ends ``learn()`` on the rollout grid."""
-
-
-class _StopAtRolloutBoundary(BaseCallback):
-    """Once ``flag()`` is true, end ``learn()`` at the next rollout start, before any env step of it.
-
-    A stop mid-rollout (SB3's ``on_step`` returning False) would leave ``num_timesteps`` off the rollout grid and
-    drop the partial rollout's samples untrained; a run resumed from there would end ``start % rollout`` steps past
-    (or short of) the step an uninterrupted run ends at. First among the hooks, so that no periodic evaluation or
-    checkpoint starts after the request (a resume runs an evaluation that fell due here).
-    """
-
-    def __init__(self, flag: Any) -> None:
-        super().__init__()
-        self.flag = flag
-
-    def _on_rollout_start(self) -> None:
-        if self.flag():
-            raise _StopRequested
-
-    def _on_step(self) -> bool:
-        return True
-
-
 def _learn(run: _Run, hooks: list[BaseCallback], rollout: int, resumed: bool,
            stop: dict[str, str | None]) -> TrainResult:
     """Train to the budget (or to a stop signal, at the next rollout boundary), then the final evaluation and
     checkpoint. ``stop`` is the session's stop request (:func:`stop_on_signals`), which may already be set by a
     signal that came while the envs and the model were being built."""
     cfg, model = run.cfg, run.model
-    callback = CallbackList([_StopAtRolloutBoundary(lambda: stop["signal"] is not None), *hooks])
+    callback = CallbackList([StopAtRolloutBoundary(lambda: stop["signal"] is not None), *hooks])
     # learn(reset_num_timesteps=False) adds num_timesteps back: it runs whole rollouts while num_timesteps <
     # steps, which ends at budget_timesteps(steps, rollout) because every resume starts on the grid.
     remaining = max(cfg.steps - model.num_timesteps, 0)
@@ -372,7 +349,7 @@ def _learn(run: _Run, hooks: list[BaseCallback], rollout: int, resumed: bool,
                 total_timesteps=remaining, callback=callback, reset_num_timesteps=not resumed,
                 log_interval=max(1, min(2048, cfg.steps // 20) // rollout), progress_bar=False,
             )
-        except _StopRequested:
+        except StopRequested:
             callback.on_training_end()  # what learn() would have done: threads restored, progress bar closed
     if stop["signal"] is not None:
         run.checkpoint(model)
