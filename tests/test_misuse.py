@@ -72,7 +72,7 @@ ROWS: list[tuple[str, list[str], str]] = [
     ("leaderboard-no-complete", ["leaderboard", "training", "-o", "out/lb.csv"], "no complete runs"),
     # bench: every bench's --csv, checked before it runs
     *[(f"bench-{name}-csv-dir", ["bench", name, "--csv", "adir"], "--csv")
-      for name in ("envs", "horizon", "culling", "train", "sweep", "leaderboard", "probes")],
+      for name in ("envs", "horizon", "culling", "train", "sweep", "leaderboard", "probes", "render")],
     ("bench-envs-seed", ["bench", "envs", "--seed", "-1"], "--seed"),
     ("bench-culling-rooms", ["bench", "culling", "--ids", "Tolman/RoomSeen-v0"], "--ids"),
     # sweep: --dry-run checks what a real run would

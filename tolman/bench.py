@@ -29,6 +29,7 @@ BENCHES: tuple[tuple[str, str], ...] = (
     ("tolman.agents.bench.cli", "add_bench_sweep_parser"),
     ("tolman.agents.bench.cli", "add_bench_leaderboard_parser"),
     ("tolman.probes.bench", "add_bench_probes_parser"),
+    ("tolman.render_bench", "add_bench_render_parser"),
 )
 
 #: MiniWorld ``MiniWorld-TMazeLeft-v0`` steps/s (Xvfb + llvmpipe), one process on the reference 2-core

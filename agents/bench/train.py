@@ -9,6 +9,8 @@ class (:meth:`~tolman.agents.train.recipes.Recipe.algo_class`) and its torch thr
 * ``chunks:L:K`` / ``envs:K``: shuffled whole-sequence minibatches (:mod:`tolman.agents.learners.sequence_buffer`),
   ``K`` per epoch, instead of the recipe's ``batch_size``;
 * ``rollout``: sb3-contrib's whole-rollout batch (``batch_size: rollout``) instead of the recipe's ``minibatch``;
+* ``vec:KIND`` (``shared``, ``subproc``, ``dummy``) and ``workers:N``: the training vector env (the recipe's
+  ``vec_env``), e.g. ``vec:subproc`` for SB3's one process per env beside the default's shared-memory workers;
 * ``rnd``: the ``rnd`` schedule's Random Network Distillation bonus (the recipe's ``rnd`` settings), wrapped and
   trained as the trainer does (:func:`~tolman.agents.train.trainer.build_vec_env_stack`), so its row is the cost of RND;
 
@@ -35,6 +37,7 @@ from tolman.agents.train.envs import cpu_count, learner_env_kwargs, make_vec_env
 from tolman.agents.train.evaluation import env_episode_limit
 from tolman.agents.train.recipes import ROLLOUT_BATCH, Recipe, load_recipe
 from tolman.agents.train.threads import ThreadSwitch
+from tolman.validation import positive_int
 
 __all__ = ["RND", "TrainSpeed", "ZeroCostEnv", "apply_variant", "measure_train_speed", "summarise"]
 
@@ -83,6 +86,7 @@ class TrainSpeed:
     update_threads_auto: str = ""  # with threads.update "auto": updates per count, e.g. "1:3 2:9"
     minibatch: str = ""  # "chunks:L:K", "envs:K", or "batch N" for sb3-contrib's own minibatches
     update_s: float = 0.0  # mean seconds per train() call (all epochs of one rollout)
+    vec_env: str = ""  # the training vector env, "KIND" or "shared:WORKERS" ("" for the ceiling's in-process one)
 
     @property
     def label(self) -> str:
@@ -169,11 +173,20 @@ def apply_variant(recipe: Recipe, variant: str) -> Recipe:
         elif name == ROLLOUT_BATCH and not arg:
             hyperparams["batch_size"] = ROLLOUT_BATCH
             recipe = dataclasses.replace(recipe, minibatch=None, hyperparams=hyperparams)
+        elif name == "vec" and arg:
+            from tolman.agents.train.config import VEC_ENV_KINDS
+
+            if arg not in VEC_ENV_KINDS:
+                raise ValueError(f"variant {part!r}: the vector env must be one of {', '.join(VEC_ENV_KINDS)}")
+            recipe = dataclasses.replace(recipe, vec_env={**recipe.vec_env, "kind": arg})
+        elif name == "workers" and arg:
+            recipe = dataclasses.replace(recipe, vec_env={**recipe.vec_env, "workers": _int_arg(arg, part)})
+            positive_int(f"variant {part!r}", recipe.vec_env["workers"])
         elif name == RND and not arg:
             pass  # not a recipe change: measure_train_speed wraps the envs
         else:
             raise ValueError(f"unknown variant {part!r}; known: threads:N, threads:all, threads:auto, "
-                             f"chunks:LENGTH:COUNT, envs:COUNT, {ROLLOUT_BATCH}, {RND}")
+                             f"chunks:LENGTH:COUNT, envs:COUNT, {ROLLOUT_BATCH}, vec:KIND, workers:N, {RND}")
     return recipe
 
 
@@ -202,11 +215,14 @@ def measure_train_speed(
     learner_kwargs = recipe.learner_kwargs(n)  # fails on a minibatch that does not fit before the envs start
     threads = ThreadSwitch(**recipe.torch_threads())  # as the trainer runs it
     torch.set_num_threads(threads.rollout_threads)
+    vec_label = ""
     if zero_cost:
         venv, obs = _zero_cost_venv(env_id, kwargs, n)
     else:
-        venv = make_vec_env(env_id, kwargs, n, vec_env="subproc")
+        kind = str(recipe.vec_env["kind"])
+        venv = make_vec_env(env_id, kwargs, n, vec_env=kind, workers=recipe.vec_env_workers())
         obs = _obs_label(venv.observation_space)
+        vec_label = f"{kind}:{len(venv.blocks)}" if hasattr(venv, "blocks") else kind
     hooks: list[BaseCallback] = [threads]
     try:
         if RND in variant.split("+"):  # apply_variant has validated the parts
@@ -225,7 +241,7 @@ def measure_train_speed(
                       threads.used["rollout_threads"], threads.used["update_threads"],
                       " ".join(f"{k}:{v['updates']}" for k, v in threads.used.get("update_threads_auto", {}).items()),
                       _minibatch_label(recipe, n),
-                      round(float(np.mean(timer.updates)), 4) if timer.updates else 0.0)
+                      round(float(np.mean(timer.updates)), 4) if timer.updates else 0.0, vec_label)
 
 
 def summarise(rows: list[TrainSpeed]) -> list[dict[str, Any]]:
@@ -240,7 +256,7 @@ def summarise(rows: list[TrainSpeed]) -> list[dict[str, Any]]:
                     "of_ceiling": round(mean_e2e / mean_ceil, 3),
                     "threads": f"{e2e[0].rollout_threads}/{e2e[0].update_threads}"
                                + (" (auto)" if e2e[0].update_threads_auto else ""), "minibatch": e2e[0].minibatch,
-                    "update_s": round(float(np.mean([r.update_s for r in e2e])), 3)})
+                    "update_s": round(float(np.mean([r.update_s for r in e2e])), 3), "vec_env": e2e[0].vec_env})
     base = out[-1]["end_to_end"] if out else None
     for row in out:
         row["vs_" + out[-1]["recipe"]] = round(row["end_to_end"] / base, 2) if base else None

@@ -79,8 +79,10 @@ def run_trial(trial: Trial, out: Path, cpus: int) -> dict[str, Any]:
             from tolman.agents.sweep.probes import missing_probes, run_probes
             from tolman.agents.train import TrainConfig, train  # after the claims: a busy trial costs no imports
 
+            # One core: the envs step in-process (no worker to wake and no pipe per step, which a single core pays
+            # for in full); more: the recipe's vector env.
             config = TrainConfig(**trial.train_kwargs(), out=Path(out) / trial.name, resume=True,
-                                 vec_env="dummy" if cpus == 1 else "subproc", progress=False)
+                                 vec_env="dummy" if cpus == 1 else None, progress=False)
             t0 = time.perf_counter()
             try:
                 result = train(config)

@@ -7,6 +7,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from tolman.agents.train.config import VEC_ENV_KINDS
 from tolman.schedules import parse_steps
 from tolman.validation import json_object
 
@@ -46,7 +47,10 @@ def add_train_parser(subparsers: Any) -> argparse.ArgumentParser:
     parser.add_argument("--ent-after", type=float, default=None, help="entropy coefficient from T1 on")
     parser.add_argument("--env-kwargs", type=str, default=None,
                         help='extra env kwargs as JSON, e.g. \'{"obs_width": 32, "obs_height": 18}\'')
-    parser.add_argument("--vec-env", default="subproc", choices=("subproc", "dummy"), help=argparse.SUPPRESS)
+    parser.add_argument("--vec-env", default=None, choices=VEC_ENV_KINDS,
+                        help="vector env of the training envs (default: the recipe's vec_env.kind, 'shared': a worker "
+                             "process per CPU, each stepping a block of envs; 'subproc': SB3's one process per env; "
+                             "'dummy': in-process)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.set_defaults(func=run_train)
     return parser

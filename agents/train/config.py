@@ -9,7 +9,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-__all__ = ["TrainConfig", "budget_timesteps"]
+__all__ = ["VEC_ENV_KINDS", "TrainConfig", "budget_timesteps"]
+
+#: The training vector envs (a recipe's ``vec_env.kind``, ``TrainConfig.vec_env``, ``tolman train --vec-env``):
+#: ``shared`` (a few worker processes, each stepping a block of envs, observations in shared memory; the default),
+#: ``subproc`` (SB3's one process per env) and ``dummy`` (in-process; tests, debugging and one-core trials).
+VEC_ENV_KINDS: tuple[str, ...] = ("shared", "subproc", "dummy")
 
 
 def budget_timesteps(steps: int, rollout: int) -> int:
@@ -54,10 +59,12 @@ class TrainConfig:
     """Entropy coefficient from T1 on (the paper uses 0.01)."""
     env_kwargs: dict[str, Any] = field(default_factory=dict)
     """Extra env kwargs on top of the recipe's (e.g. a small frame for smoke tests)."""
-    vec_env: str = "subproc"
-    """``subproc`` (one process per env) or ``dummy`` (in-process; tests and debugging)."""
+    vec_env: str | None = None
+    """One of :data:`VEC_ENV_KINDS`; default: the recipe's ``vec_env.kind`` (``shared`` in the built-in recipes). The
+    kind changes speed only: env ``i`` gets the same seed and actions in each, so a seeded run's files are the same
+    (tested)."""
     start_method: str | None = None
-    """multiprocessing start method for ``subproc``; default forkserver on Linux, else spawn."""
+    """multiprocessing start method for ``shared`` and ``subproc``; default forkserver on Linux, else spawn."""
     torch_threads: int | None = None
     """Intra-op threads of the learner while the env workers step (rollouts); default: the recipe's
     ``threads.rollout`` (1). On a small CPU, intra-op threads spin against the env workers: measured on 2 cores,

@@ -15,12 +15,14 @@ import gymnasium as gym
 from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
 
+from tolman.agents.train.config import VEC_ENV_KINDS
 from tolman.registry import default_env_kwargs, env_accepts
 from tolman.spec import EvalSplit
 
 __all__ = [
     "EvalSplit",
     "UnshapedMonitor",
+    "VEC_ENV_KINDS",
     "check_env_id",
     "default_start_method",
     "default_env_kwargs",
@@ -134,29 +136,38 @@ def make_vec_env(
     kwargs: dict[str, Any],
     n_envs: int,
     *,
-    vec_env: str = "subproc",
+    vec_env: str = "shared",
+    workers: int | None = None,
     start_method: str | None = None,
     monitor: bool = True,
 ) -> VecEnv:
     """``n_envs`` copies of ``env_id`` with ``kwargs``, each in an :class:`UnshapedMonitor`.
 
-    :param vec_env: ``"subproc"`` (one process per env; a dead worker cannot hang ``close()``, see
-        :mod:`tolman.agents.train.vec_env_guard`) or ``"dummy"`` (in-process, for tests and eval).
+    :param vec_env: one of :data:`VEC_ENV_KINDS`: ``"shared"`` (``workers`` processes, each stepping a block of
+        envs, observations in shared memory: :class:`~tolman.agents.train.vec_env.SharedMemoryVecEnv`),
+        ``"subproc"`` (SB3's one process per env) or ``"dummy"`` (in-process, for tests and eval). A dead worker
+        cannot hang ``close()`` of either multi-process kind (:mod:`tolman.agents.train.vec_env_guard`).
+    :param workers: worker processes of ``"shared"``; default the CPU count (capped at ``n_envs``).
     """
+    if vec_env not in VEC_ENV_KINDS:
+        raise ValueError(f"vec_env must be one of {', '.join(VEC_ENV_KINDS)}, got {vec_env!r}")
     spec = gym.spec(env_id)
     factories: list[Callable[[], gym.Env]] = [_EnvFactory(spec, dict(kwargs), monitor) for _ in range(n_envs)]
-    if vec_env == "subproc":
-        method = start_method or default_start_method()
-        if method == "forkserver":
-            # The server imports torch/SB3/pybullet once; each worker forks from it instead of importing them again
-            # (seconds per worker on a small CPU, and shared pages instead of ~300 MB each).
-            mp.set_forkserver_preload(["tolman.agents.train.envs", "tolman.mazes.cross_maze"])
-        from tolman.agents.train.vec_env_guard import GuardedSubprocVecEnv
-
-        return GuardedSubprocVecEnv(factories, start_method=method)
     if vec_env == "dummy":
         return DummyVecEnv(factories)
-    raise ValueError(f"vec_env must be 'subproc' or 'dummy', got {vec_env!r}")
+    method = start_method or default_start_method()
+    if method == "forkserver":
+        # The server imports torch/SB3/pybullet once; each worker forks from it instead of importing them again
+        # (seconds per worker on a small CPU, and shared pages instead of ~300 MB each).
+        mp.set_forkserver_preload(["tolman.agents.train.envs", "tolman.agents.train.vec_env",
+                                   "tolman.mazes.cross_maze"])
+    if vec_env == "shared":
+        from tolman.agents.train.vec_env import SharedMemoryVecEnv
+
+        return SharedMemoryVecEnv(factories, workers=workers or cpu_count(), start_method=method)
+    from tolman.agents.train.vec_env_guard import GuardedSubprocVecEnv
+
+    return GuardedSubprocVecEnv(factories, start_method=method)
 
 
 def eval_split_for(env_id: str) -> EvalSplit:

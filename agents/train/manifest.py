@@ -83,6 +83,14 @@ def eval_env_record(split: EvalSplit, env_kwargs: dict[str, Any]) -> dict[str, A
             "eval_on_training_env": split.split == "train"}
 
 
+def _shared_workers(recipe: Recipe, n_envs: int) -> int:
+    """The worker processes a ``shared`` vector env of ``n_envs`` envs starts (``auto``: one per CPU)."""
+    from tolman.agents.train.envs import cpu_count
+    from tolman.agents.train.vec_env import split_envs
+
+    return len(split_envs(n_envs, recipe.vec_env_workers() or cpu_count()))
+
+
 def initial_manifest(
     cfg: TrainConfig,
     *,
@@ -114,7 +122,8 @@ def initial_manifest(
       (:meth:`tolman.agents.train.evaluation.EvalProtocol.to_dict`: episodes, episode and tight limits, step budget);
     * ``schedule``: the ``spec`` as given plus :meth:`Schedule.to_dict` (stages, resolved ``switch_steps``, ...),
       ``stage_modes_by_step``: ``[[0, mode0], [T1, mode1], ...]``, and ``switch_rule`` (:data:`SWITCH_RULE`);
-    * ``ent_before``, ``ent_after``, ``seed``, ``n_envs``, ``vec_env``;
+    * ``ent_before``, ``ent_after``, ``seed``, ``n_envs``, ``vec_env`` (the kind) and ``vec_env_workers`` (its
+      worker processes, for ``shared``);
     * the budget: ``steps`` as asked (also ``config.steps``), ``rollout`` (``n_steps * n_envs``, the env steps
       between updates) and ``budget_timesteps``, the step the run ends at, ``ceil(steps / rollout) * rollout``,
       resumed or not; the live ``num_timesteps`` (below) is the step trained so far, ``budget_timesteps`` once
@@ -153,6 +162,7 @@ def initial_manifest(
         "num_timesteps": point.start,
         "n_envs": n_envs,
         "vec_env": cfg.vec_env,
+        "vec_env_workers": _shared_workers(recipe, n_envs) if cfg.vec_env == "shared" else None,
         "recipe": recipe.to_dict(),
         "versions": session["versions"],
         "git": session["git"],

@@ -17,7 +17,9 @@ code; ``--recipe PATH.yaml`` takes any file of the same shape. A section holds
   shuffled whole-sequence minibatches, e.g. ``{sequences: chunks, length: 32, count: 4}`` with ``count`` the
   minibatches per epoch; it replaces ``batch_size`` and makes the learner ``SequencePPO``, see
   :mod:`tolman.agents.learners.sequence_buffer`), ``threads`` (torch threads per phase, ``{rollout: 1, update: auto}``
-  by default: updates on 1 thread or all cores, whichever is faster; see :mod:`tolman.agents.train.threads`).
+  by default: updates on 1 thread or all cores, whichever is faster; see :mod:`tolman.agents.train.threads`),
+  ``vec_env`` (the training vector env, ``{kind: shared, workers: auto}`` by default; see
+  :func:`tolman.agents.train.envs.make_vec_env`).
 
 A section is looked up by the env's id, then by its spec's ``family`` (``maze``, ``room``; see
 :class:`tolman.spec.MazeSpec`), then the ``"*"`` fallback that every built-in recipe file has, so a maze
@@ -44,7 +46,7 @@ __all__ = ["BUILTIN_RECIPES", "ROLLOUT_BATCH", "Recipe", "load_recipe", "recipe_
 BUILTIN_RECIPES: dict[str, str] = {"default": "default.yaml", "paper": "paper.yaml"}
 _ALGOS = ("RecurrentPPO",)
 _TOLMAN_KEYS = ("algo", "policy", "policy_kwargs", "env_kwargs", "eval", "rnd", "n_envs", "normalize", "minibatch",
-                "threads")
+                "threads", "vec_env")
 #: ``batch_size`` value meaning "the whole rollout" (n_steps x n_envs).
 ROLLOUT_BATCH = "rollout"
 _NORMALIZE_KEYS = {"norm_obs": False, "norm_reward": True, "clip_reward": 10.0}
@@ -52,6 +54,10 @@ _EVAL_KEYS = {"episodes": 12, "deterministic": False}
 #: Torch threads while env workers step (rollout) and while they idle (update). "auto" because all cores win only
 #: when no other process holds one (measured: see tolman.agents.train.threads).
 _THREADS_KEYS = {"rollout": 1, "update": "auto"}
+#: The training vector env: ``kind`` (shared | subproc | dummy, see make_vec_env) and, for ``shared``, its worker
+#: processes ("auto": one per CPU, capped at n_envs). "shared" because it rolls out fastest on a small CPU
+#: (docs/benchmarks.md, "tolman bench train").
+_VEC_ENV_KEYS = {"kind": "shared", "workers": "auto"}
 _RND_KEYS = {
     "coef": 0.5,
     "gamma": 0.99,
@@ -86,6 +92,8 @@ class Recipe:
         sb3-contrib's own minibatches (``batch_size``).
     :ivar threads: torch threads ``{"rollout": n | "all", "update": n | "all" | "auto"}`` as written; see
         :meth:`torch_threads`.
+    :ivar vec_env: the training vector env ``{"kind": "shared" | "subproc" | "dummy", "workers": n | "auto"}``;
+        see :meth:`vec_env_workers`.
     :ivar source: the YAML file the section came from.
     :ivar section: the section's key in that file (the env id, its family, or ``"*"``).
     """
@@ -103,6 +111,7 @@ class Recipe:
     normalize: dict[str, Any] | None = None
     minibatch: dict[str, Any] | None = None
     threads: dict[str, Any] = field(default_factory=lambda: dict(_THREADS_KEYS))
+    vec_env: dict[str, Any] = field(default_factory=lambda: dict(_VEC_ENV_KEYS))
     source: str = ""
     section: str = ""
 
@@ -155,6 +164,11 @@ class Recipe:
         return {"rollout_threads": _resolve_threads(self.threads["rollout"], "threads.rollout"),
                 "update_threads": _resolve_threads(self.threads["update"], "threads.update", allow_auto=True)}
 
+    def vec_env_workers(self) -> int | None:
+        """Worker processes of a ``shared`` vector env: the number written, or None for ``auto`` (the CPU count)."""
+        workers = self.vec_env["workers"]
+        return None if workers == "auto" else int(workers)
+
     def resolved_policy_kwargs(self) -> dict[str, Any]:
         """``policy_kwargs`` with every ``*_class`` string replaced by the class it names."""
         return _resolve_classes(copy.deepcopy(self.policy_kwargs))
@@ -177,6 +191,7 @@ class Recipe:
             "normalize": dict(self.normalize) if self.normalize is not None else None,
             "minibatch": dict(self.minibatch) if self.minibatch is not None else None,
             "threads": dict(self.threads),
+            "vec_env": dict(self.vec_env),
         }
 
 
@@ -243,6 +258,15 @@ def _merge_defaults(label: str, given: Any, defaults: dict[str, Any], where: str
     return {**defaults, **given}
 
 
+def _check_vec_env(vec_env: dict[str, Any], where: str) -> None:
+    from tolman.agents.train.config import VEC_ENV_KINDS
+
+    if vec_env["kind"] not in VEC_ENV_KINDS:
+        raise ValueError(f"{where}: vec_env.kind must be one of {', '.join(VEC_ENV_KINDS)}, got {vec_env['kind']!r}")
+    if vec_env["workers"] != "auto":
+        positive_int(f"{where}: vec_env.workers", vec_env["workers"])
+
+
 def section_key(data: dict[str, Any], env_id: str) -> str | None:
     """Which section of a recipe file applies to ``env_id``: its own id, else its spec's ``family``
     (``maze``, ``room``), else the ``"*"`` fallback; None when the file has none of them."""
@@ -302,6 +326,8 @@ def load_recipe(name_or_path: str, env_id: str) -> Recipe:
     threads = _merge_defaults("threads", section.get("threads"), _THREADS_KEYS, where)
     for phase, value in threads.items():
         _resolve_threads(value, f"{where}: threads.{phase}", allow_auto=phase == "update")
+    vec_env = _merge_defaults("vec_env", section.get("vec_env"), _VEC_ENV_KEYS, where)
+    _check_vec_env(vec_env, where)
     for key in ("seed", "device", "verbose", "tensorboard_log", "_init_setup_model"):
         if key in hyperparams:
             raise ValueError(f"{where}: {key!r} is set by the trainer, not the recipe")
@@ -331,6 +357,7 @@ def load_recipe(name_or_path: str, env_id: str) -> Recipe:
                    if section.get("normalize") is not None else None),
         minibatch=minibatch,
         threads=threads,
+        vec_env=vec_env,
         source=str(path),
         section=str(section_name),
     )

@@ -31,6 +31,7 @@ signal handlers. Held-out evaluation is :class:`~tolman.agents.train.evaluation.
 
 from __future__ import annotations
 
+import dataclasses
 import importlib.util
 import math
 import sys
@@ -60,7 +61,7 @@ from tolman.agents.train.callbacks import (
     StopRequested,
     TrainingDiagnostics,
 )
-from tolman.agents.train.config import TrainConfig, budget_timesteps
+from tolman.agents.train.config import VEC_ENV_KINDS, TrainConfig, budget_timesteps
 from tolman.agents.train.envs import check_env_id, cpu_count, learner_env_kwargs, make_vec_env
 from tolman.agents.train.evaluation import EVAL_COLUMNS, HeldOutEvaluator
 from tolman.agents.train.manifest import initial_manifest, now_iso, package_versions
@@ -111,8 +112,8 @@ def _validate(cfg: TrainConfig) -> None:
         raise ValueError(f"device must be cpu, cuda or auto, got {cfg.device!r}")
     if str(cfg.device).startswith("cuda") and not torch.cuda.is_available():
         raise ValueError(f"device {cfg.device!r} requested but torch sees no CUDA device")
-    if cfg.vec_env not in ("subproc", "dummy"):
-        raise ValueError(f"vec_env must be 'subproc' or 'dummy', got {cfg.vec_env!r}")
+    if cfg.vec_env is not None and cfg.vec_env not in VEC_ENV_KINDS:
+        raise ValueError(f"vec_env must be one of {', '.join(VEC_ENV_KINDS)}, got {cfg.vec_env!r}")
 
 
 # ---------------------------------------------------------------------------------------------- run state
@@ -247,7 +248,8 @@ def build_vec_env_stack(
     if schedule.intrinsic not in (None, "rnd"):
         raise ValueError(f"schedule {cfg.schedule!r} asks for unknown intrinsic reward {schedule.intrinsic!r}")
     venv = make_vec_env(env_id, {**env_kwargs, "reward": schedule.mode_at(point.start)},
-                        int(run.manifest["n_envs"]), vec_env=cfg.vec_env, start_method=cfg.start_method)
+                        int(run.manifest["n_envs"]), vec_env=str(cfg.vec_env), workers=recipe.vec_env_workers(),
+                        start_method=cfg.start_method)
     try:
         if schedule.intrinsic == "rnd":
             run.rnd = RNDRewardWrapper(venv, seed=cfg.seed, **dict(recipe.rnd))
@@ -387,6 +389,8 @@ def train(config: TrainConfig, *, callbacks: Sequence[BaseCallback] = ()) -> Tra
     _validate(cfg)
     env_id = check_env_id(cfg.env_id) or cfg.env_id  # the registered id; cfg.env_id may be "module:Id"
     recipe = load_recipe(cfg.recipe, env_id)
+    if cfg.vec_env is None:  # resolved once: the manifest records the kind the run used
+        cfg = dataclasses.replace(cfg, vec_env=recipe.vec_env["kind"])
     schedule = schedule_for_env(cfg.schedule, env_id, cfg.steps)
     run_dir = Path(cfg.out) if cfg.out is not None else default_run_dir(cfg.env_id, cfg.schedule, cfg.seed)
     env_kwargs = learner_env_kwargs(env_id, recipe.gamma, recipe.env_kwargs, cfg.env_kwargs)

@@ -2,8 +2,9 @@
 
 SB3's ``SubprocVecEnv.close()`` assumes healthy workers. After one dies mid-step it first ``recv()``-s a reply
 from every worker, and a live worker whose reply was already consumed never sends another: the trainer blocks
-forever. :class:`GuardedSubprocVecEnv` closes by PID instead (ask each live worker to close, wait a bounded
-time, then SIGKILL the rest; the workers ignore SIGTERM, see :class:`tolman.agents.train.envs._EnvFactory`).
+forever. :class:`GuardedSubprocVecEnv` and :class:`~tolman.agents.train.vec_env.SharedMemoryVecEnv` close by PID
+instead (:func:`close_workers`: ask each live worker to close, wait a bounded time, then SIGKILL the rest; the
+workers ignore SIGTERM, see :class:`tolman.agents.train.envs._EnvFactory`).
 :func:`worker_failure` turns the ``EOFError`` / ``BrokenPipeError`` / ``ConnectionResetError`` that a dead worker
 surfaces as into a sentence naming the worker.
 """
@@ -16,7 +17,7 @@ from typing import Any
 
 from stable_baselines3.common.vec_env import SubprocVecEnv, VecEnv, VecEnvWrapper
 
-__all__ = ["EnvWorkerDied", "GuardedSubprocVecEnv", "base_vec_env", "worker_failure"]
+__all__ = ["EnvWorkerDied", "GuardedSubprocVecEnv", "base_vec_env", "close_workers", "worker_failure"]
 
 #: Seconds a worker gets to finish its current step and exit after ``close`` is asked of it.
 CLOSE_TIMEOUT_S = 5.0
@@ -53,12 +54,14 @@ def worker_failure(venv: VecEnv | None, exc: BaseException | None = None) -> str
         forkserver, which reaps it).
     """
     base = base_vec_env(venv) if venv is not None else None
-    processes = getattr(base, "processes", None) if isinstance(base, SubprocVecEnv) else None
+    # SubprocVecEnv and SharedMemoryVecEnv keep their worker processes in ``processes``
+    processes = getattr(base, "processes", None)
     if not processes:
         return None
+    label = getattr(base, "worker_label", lambda i: f"env worker {i}")
     deadline = time.monotonic() + (DEATH_REPORT_S if isinstance(exc, EOFError | ConnectionError) else 0.0)
     while True:
-        dead = [f"env worker {i} (PID {p.pid}) {_describe_exit(p.exitcode)}"
+        dead = [f"{label(i)} (PID {p.pid}) {_describe_exit(p.exitcode)}"
                 for i, p in enumerate(processes) if not p.is_alive() and p.exitcode is not None]
         if dead or time.monotonic() >= deadline:
             return "; ".join(dead) or None
@@ -80,31 +83,38 @@ class GuardedSubprocVecEnv(SubprocVecEnv):
     def close(self) -> None:
         if self.closed:
             return
-        deadline = time.monotonic() + CLOSE_TIMEOUT_S
-        # Not strict: a failed __init__ may have started fewer processes than it made pipes.
-        live = [(remote, process) for remote, process in zip(self.remotes, self.processes, strict=False)
-                if process.is_alive()]
-        if self.waiting:
-            # Replies of a step still in flight, already sent: read them, so that a worker blocked sending a large
-            # one can go on to read "close". Not waiting for more: a worker whose reply was consumed before the
-            # failure sends none.
-            for remote, _ in live:
-                _drain(remote)
-            self.waiting = False
-        for remote, _ in live:
-            try:
-                remote.send(("close", None))
-            except OSError:  # its pipe is gone: the worker is dead or dying
-                pass
-        for process in self.processes:
-            process.join(max(0.0, deadline - time.monotonic()))
-        for process in self.processes:
-            if process.is_alive():
-                process.kill()
-                process.join(1.0)
-        for remote in self.remotes:
-            remote.close()
+        close_workers(self.remotes, self.processes, self.waiting)
+        self.waiting = False
         self.closed = True
+
+
+def close_workers(remotes: list[Any], processes: list[Any], waiting: bool) -> None:
+    """Close env worker processes within about :data:`CLOSE_TIMEOUT_S`, whatever state they are in.
+
+    :param waiting: a step was sent and its replies not all read (the trainer failed mid-step).
+    """
+    deadline = time.monotonic() + CLOSE_TIMEOUT_S
+    # Not strict: a failed __init__ may have started fewer processes than it made pipes.
+    live = [(remote, process) for remote, process in zip(remotes, processes, strict=False) if process.is_alive()]
+    if waiting:
+        # Replies of a step still in flight, already sent: read them, so that a worker blocked sending a large
+        # one can go on to read "close". Not waiting for more: a worker whose reply was consumed before the
+        # failure sends none.
+        for remote, _ in live:
+            _drain(remote)
+    for remote, _ in live:
+        try:
+            remote.send(("close", None))
+        except OSError:  # its pipe is gone: the worker is dead or dying
+            pass
+    for process in processes:
+        process.join(max(0.0, deadline - time.monotonic()))
+    for process in processes:
+        if process.is_alive():
+            process.kill()
+            process.join(1.0)
+    for remote in remotes:
+        remote.close()
 
 
 def _drain(remote: Any) -> None:
