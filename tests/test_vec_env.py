@@ -47,9 +47,9 @@ def test_split_envs_rejects_bad_counts(bad: Any) -> None:
 
 
 def rollout(kind: str, env_id: str, kwargs: dict[str, Any], n_envs: int, steps: int, workers: int | None = None,
-            seed: int = 3) -> dict[str, Any]:
+            seed: int = 3, in_process: bool = True) -> dict[str, Any]:
     """Everything a learner sees over ``steps`` seeded random-action steps."""
-    venv = make_vec_env(env_id, kwargs, n_envs, vec_env=kind, workers=workers)
+    venv = make_vec_env(env_id, kwargs, n_envs, vec_env=kind, workers=workers, in_process=in_process)
     try:
         actions = np.random.default_rng(0).integers(0, venv.action_space.n, size=(steps, n_envs))
         venv.seed(seed)
@@ -91,12 +91,13 @@ def assert_same(a: Any, b: Any) -> None:
         assert type(a) is type(b) and (a == b or (a != a and b != b)), (a, b)  # NaN == NaN here
 
 
+@pytest.mark.parametrize("in_process", [True, False], ids=["first-block-in-process", "all-in-workers"])
 @pytest.mark.parametrize(("env_id", "kwargs"), [MAZE, ROOM], ids=["cross-maze", "room-dict-obs"])
-def test_same_rollout_as_subproc(env_id: str, kwargs: dict[str, Any], steps: int = 120) -> None:
+def test_same_rollout_as_subproc(env_id: str, kwargs: dict[str, Any], in_process: bool, steps: int = 120) -> None:
     """Observations, rewards, dones, infos (terminal observations included) and reset infos equal SB3's
-    SubprocVecEnv's, 3 workers over 5 envs (uneven blocks); the rooms' short episodes end inside the run."""
+    SubprocVecEnv's, 3 blocks over 5 envs (uneven); the rooms' short episodes end inside the run."""
     ref = rollout("subproc", env_id, kwargs, 5, steps)
-    got = rollout("shared", env_id, kwargs, 5, steps, workers=3)
+    got = rollout("shared", env_id, kwargs, 5, steps, workers=3, in_process=in_process)
     assert got["space"] == ref["space"]
     assert_same(got, {**ref, "space": got["space"]})
     if env_id == ROOM[0]:
@@ -121,8 +122,10 @@ def test_seeds_consumed_once_and_reset_infos() -> None:
         venv.close()
 
 
-def test_per_env_calls_follow_indices() -> None:
-    venv = make_vec_env(*MAZE, 5, vec_env="shared", workers=2)
+@pytest.mark.parametrize("in_process", [True, False])
+def test_per_env_calls_follow_indices(in_process: bool) -> None:
+    """Requests reach exactly the envs named, across the in-process block and the workers' blocks."""
+    venv = make_vec_env(*MAZE, 5, vec_env="shared", workers=2, in_process=in_process)
     try:
         assert venv.get_attr("reward_mode") == ["sparse"] * 5
         venv.env_method("set_reward", "dense", indices=[4, 0])  # takes effect from each env's next reset
@@ -136,17 +139,17 @@ def test_per_env_calls_follow_indices() -> None:
 
 
 def test_dead_worker_is_named_and_close_is_bounded() -> None:
-    venv = make_vec_env(*MAZE, 4, vec_env="shared", workers=2)
-    assert isinstance(venv, SharedMemoryVecEnv)
+    venv = make_vec_env(*MAZE, 5, vec_env="shared", workers=3)  # blocks 0-1 (here), 2-3 and 4 (workers 0, 1)
+    assert isinstance(venv, SharedMemoryVecEnv) and len(venv.processes) == 2
     pids = [p.pid for p in venv.processes]
     try:
         venv.reset()
         os.kill(pids[1], signal.SIGKILL)
         with pytest.raises((EOFError, ConnectionError)) as info:
             for _ in range(50):
-                venv.step(np.zeros(4, dtype=np.int64))
+                venv.step(np.zeros(5, dtype=np.int64))
         message = worker_failure(venv, info.value)
-        assert message == f"env worker 1 (envs 2-3) (PID {pids[1]}) killed by SIGKILL"
+        assert message == f"env worker 1 (env 4) (PID {pids[1]}) killed by SIGKILL"
     finally:
         t0 = time.monotonic()
         venv.close()
@@ -155,7 +158,8 @@ def test_dead_worker_is_named_and_close_is_bounded() -> None:
 
 
 def test_close_unlinks_shared_memory() -> None:
-    venv = make_vec_env(*MAZE, 2, vec_env="shared", workers=2)
+    venv = make_vec_env(*MAZE, 3, vec_env="shared", workers=3)
+    assert len(venv._shms) == 2
     names = [shm.name for shm in venv._shms]
     venv.close()
     venv.close()  # idempotent
@@ -165,9 +169,11 @@ def test_close_unlinks_shared_memory() -> None:
 
 def test_recipe_vec_env_section(tmp_path: Path) -> None:
     recipe = load_recipe("default", "Tolman/CrossMaze-v0")
-    assert recipe.vec_env == {"kind": "shared", "workers": "auto"} and recipe.vec_env_workers() is None
+    assert recipe.vec_env == {"kind": "shared", "workers": "auto", "in_process": True}
+    assert recipe.vec_env_workers() is None
     path = tmp_path / "r.yaml"
     for bad, match in (({"kind": "threads"}, "vec_env.kind"), ({"workers": 0}, "vec_env.workers"),
+                       ({"in_process": "yes"}, "vec_env.in_process"),
                        ({"shared_memory": True}, "unknown vec_env keys")):
         path.write_text(FAKE_LSTM_RECIPE.replace("  n_steps:", f"  vec_env: {json.dumps(bad)}\n  n_steps:", 1))
         with pytest.raises(ValueError, match=match):

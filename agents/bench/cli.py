@@ -17,9 +17,9 @@ its minibatches and its mean time per update (``train()``, end to end).
 ``--variants`` adds rows of the *first* recipe with one thing changed (``threads:1`` / ``threads:all``: one
 thread or all cores in every update, against the recipe's ``auto``; ``chunks:32:4`` / ``envs:4``: shuffled
 whole-sequence minibatches; ``rollout``: sb3-contrib's whole-rollout batch; ``vec:subproc`` / ``vec:dummy`` /
-``workers:N``: another training vector env; ``rnd``: the ``rnd`` schedule's exploration bonus; joined with
-``+``; see :mod:`tolman.agents.bench.train`). The speed-up column is always against the last row: the last recipe
-as written.
+``workers:N`` / ``local:off``: another training vector env; ``rnd``: the ``rnd`` schedule's exploration bonus;
+joined with ``+``; see :mod:`tolman.agents.bench.train`). The speed-up column is always against the last row: the
+last recipe as written.
 """
 
 from __future__ import annotations
@@ -94,7 +94,8 @@ def add_bench_train_parser(bench_subparsers: Any) -> argparse.ArgumentParser:
     parser.add_argument("--rounds", type=int, default=1, help="alternation rounds (default 1)")
     parser.add_argument("--variants", default="",
                         help="comma-separated variants of the first recipe, each its own row: threads:N|all|auto, "
-                             "chunks:LENGTH:COUNT, envs:COUNT, rollout, vec:KIND, workers:N, rnd, joined with + "
+                             "chunks:LENGTH:COUNT, envs:COUNT, rollout, vec:KIND, workers:N, local:on|off, rnd, joined "
+                             "with + "
                              "(default: none)")
     parser.add_argument("--csv", type=Path, default=default_csv("train"), help=CSV_HELP)
     parser.set_defaults(func=_run_train_bench)

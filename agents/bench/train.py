@@ -9,8 +9,9 @@ class (:meth:`~tolman.agents.train.recipes.Recipe.algo_class`) and its torch thr
 * ``chunks:L:K`` / ``envs:K``: shuffled whole-sequence minibatches (:mod:`tolman.agents.learners.sequence_buffer`),
   ``K`` per epoch, instead of the recipe's ``batch_size``;
 * ``rollout``: sb3-contrib's whole-rollout batch (``batch_size: rollout``) instead of the recipe's ``minibatch``;
-* ``vec:KIND`` (``shared``, ``subproc``, ``dummy``) and ``workers:N``: the training vector env (the recipe's
-  ``vec_env``), e.g. ``vec:subproc`` for SB3's one process per env beside the default's shared-memory workers;
+* ``vec:KIND`` (``shared``, ``subproc``, ``dummy``), ``workers:N`` and ``local:on|off``: the training vector env
+  (the recipe's ``vec_env``), e.g. ``vec:subproc`` for SB3's one process per env beside the default's
+  shared-memory blocks, ``local:off`` for every block in a worker process of its own;
 * ``rnd``: the ``rnd`` schedule's Random Network Distillation bonus (the recipe's ``rnd`` settings), wrapped and
   trained as the trainer does (:func:`~tolman.agents.train.trainer.build_vec_env_stack`), so its row is the cost of RND;
 
@@ -179,6 +180,8 @@ def apply_variant(recipe: Recipe, variant: str) -> Recipe:
             if arg not in VEC_ENV_KINDS:
                 raise ValueError(f"variant {part!r}: the vector env must be one of {', '.join(VEC_ENV_KINDS)}")
             recipe = dataclasses.replace(recipe, vec_env={**recipe.vec_env, "kind": arg})
+        elif name == "local" and arg in ("on", "off"):
+            recipe = dataclasses.replace(recipe, vec_env={**recipe.vec_env, "in_process": arg == "on"})
         elif name == "workers" and arg:
             recipe = dataclasses.replace(recipe, vec_env={**recipe.vec_env, "workers": _int_arg(arg, part)})
             positive_int(f"variant {part!r}", recipe.vec_env["workers"])
@@ -186,7 +189,8 @@ def apply_variant(recipe: Recipe, variant: str) -> Recipe:
             pass  # not a recipe change: measure_train_speed wraps the envs
         else:
             raise ValueError(f"unknown variant {part!r}; known: threads:N, threads:all, threads:auto, "
-                             f"chunks:LENGTH:COUNT, envs:COUNT, {ROLLOUT_BATCH}, vec:KIND, workers:N, {RND}")
+                             f"chunks:LENGTH:COUNT, envs:COUNT, {ROLLOUT_BATCH}, vec:KIND, workers:N, local:on|off, "
+                             f"{RND}")
     return recipe
 
 
@@ -220,9 +224,11 @@ def measure_train_speed(
         venv, obs = _zero_cost_venv(env_id, kwargs, n)
     else:
         kind = str(recipe.vec_env["kind"])
-        venv = make_vec_env(env_id, kwargs, n, vec_env=kind, workers=recipe.vec_env_workers())
+        venv = make_vec_env(env_id, kwargs, n, vec_env=kind, workers=recipe.vec_env_workers(),
+                            in_process=bool(recipe.vec_env["in_process"]))
         obs = _obs_label(venv.observation_space)
-        vec_label = f"{kind}:{len(venv.blocks)}" if hasattr(venv, "blocks") else kind
+        vec_label = (f"{kind}:{len(venv.blocks)}{'' if recipe.vec_env['in_process'] else ':no-local'}"
+                     if hasattr(venv, "blocks") else kind)
     hooks: list[BaseCallback] = [threads]
     try:
         if RND in variant.split("+"):  # apply_variant has validated the parts

@@ -138,6 +138,7 @@ def make_vec_env(
     *,
     vec_env: str = "shared",
     workers: int | None = None,
+    in_process: bool = True,
     start_method: str | None = None,
     monitor: bool = True,
 ) -> VecEnv:
@@ -147,7 +148,9 @@ def make_vec_env(
         envs, observations in shared memory: :class:`~tolman.agents.train.vec_env.SharedMemoryVecEnv`),
         ``"subproc"`` (SB3's one process per env) or ``"dummy"`` (in-process, for tests and eval). A dead worker
         cannot hang ``close()`` of either multi-process kind (:mod:`tolman.agents.train.vec_env_guard`).
-    :param workers: worker processes of ``"shared"``; default the CPU count (capped at ``n_envs``).
+    :param workers: blocks of envs of ``"shared"``, each stepped by one process; default the CPU count (capped at
+        ``n_envs``).
+    :param in_process: ``"shared"`` steps its first block in this process (the others in worker processes).
     """
     if vec_env not in VEC_ENV_KINDS:
         raise ValueError(f"vec_env must be one of {', '.join(VEC_ENV_KINDS)}, got {vec_env!r}")
@@ -164,7 +167,8 @@ def make_vec_env(
     if vec_env == "shared":
         from tolman.agents.train.vec_env import SharedMemoryVecEnv
 
-        return SharedMemoryVecEnv(factories, workers=workers or cpu_count(), start_method=method)
+        return SharedMemoryVecEnv(factories, workers=workers or cpu_count(), in_process=in_process,
+                                  start_method=method)
     from tolman.agents.train.vec_env_guard import GuardedSubprocVecEnv
 
     return GuardedSubprocVecEnv(factories, start_method=method)

@@ -84,7 +84,8 @@ def eval_env_record(split: EvalSplit, env_kwargs: dict[str, Any]) -> dict[str, A
 
 
 def _shared_workers(recipe: Recipe, n_envs: int) -> int:
-    """The worker processes a ``shared`` vector env of ``n_envs`` envs starts (``auto``: one per CPU)."""
+    """The blocks of envs a ``shared`` vector env of ``n_envs`` envs steps at once (``auto``: one per CPU), one
+    process each (the trainer's own for the first, with ``in_process``)."""
     from tolman.agents.train.envs import cpu_count
     from tolman.agents.train.vec_env import split_envs
 
@@ -122,8 +123,8 @@ def initial_manifest(
       (:meth:`tolman.agents.train.evaluation.EvalProtocol.to_dict`: episodes, episode and tight limits, step budget);
     * ``schedule``: the ``spec`` as given plus :meth:`Schedule.to_dict` (stages, resolved ``switch_steps``, ...),
       ``stage_modes_by_step``: ``[[0, mode0], [T1, mode1], ...]``, and ``switch_rule`` (:data:`SWITCH_RULE`);
-    * ``ent_before``, ``ent_after``, ``seed``, ``n_envs``, ``vec_env`` (the kind) and ``vec_env_workers`` (its
-      worker processes, for ``shared``);
+    * ``ent_before``, ``ent_after``, ``seed``, ``n_envs``, ``vec_env`` (the kind) and ``vec_env_workers`` (for
+      ``shared``: its blocks of envs, each stepped by one process);
     * the budget: ``steps`` as asked (also ``config.steps``), ``rollout`` (``n_steps * n_envs``, the env steps
       between updates) and ``budget_timesteps``, the step the run ends at, ``ceil(steps / rollout) * rollout``,
       resumed or not; the live ``num_timesteps`` (below) is the step trained so far, ``budget_timesteps`` once

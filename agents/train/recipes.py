@@ -54,10 +54,10 @@ _EVAL_KEYS = {"episodes": 12, "deterministic": False}
 #: Torch threads while env workers step (rollout) and while they idle (update). "auto" because all cores win only
 #: when no other process holds one (measured: see tolman.agents.train.threads).
 _THREADS_KEYS = {"rollout": 1, "update": "auto"}
-#: The training vector env: ``kind`` (shared | subproc | dummy, see make_vec_env) and, for ``shared``, its worker
-#: processes ("auto": one per CPU, capped at n_envs). "shared" because it rolls out fastest on a small CPU
-#: (docs/benchmarks.md, "tolman bench train").
-_VEC_ENV_KEYS = {"kind": "shared", "workers": "auto"}
+#: The training vector env: ``kind`` (shared | subproc | dummy, see make_vec_env) and, for ``shared``, its blocks
+#: of envs, one process each ("auto": one per CPU, capped at n_envs), the first stepped by the trainer itself
+#: (``in_process``). "shared" because it rolls out fastest on a small CPU (docs/benchmarks.md, "tolman bench train").
+_VEC_ENV_KEYS = {"kind": "shared", "workers": "auto", "in_process": True}
 _RND_KEYS = {
     "coef": 0.5,
     "gamma": 0.99,
@@ -92,8 +92,8 @@ class Recipe:
         sb3-contrib's own minibatches (``batch_size``).
     :ivar threads: torch threads ``{"rollout": n | "all", "update": n | "all" | "auto"}`` as written; see
         :meth:`torch_threads`.
-    :ivar vec_env: the training vector env ``{"kind": "shared" | "subproc" | "dummy", "workers": n | "auto"}``;
-        see :meth:`vec_env_workers`.
+    :ivar vec_env: the training vector env ``{"kind": "shared" | "subproc" | "dummy", "workers": n | "auto",
+        "in_process": bool}``; see :meth:`vec_env_workers`.
     :ivar source: the YAML file the section came from.
     :ivar section: the section's key in that file (the env id, its family, or ``"*"``).
     """
@@ -165,7 +165,7 @@ class Recipe:
                 "update_threads": _resolve_threads(self.threads["update"], "threads.update", allow_auto=True)}
 
     def vec_env_workers(self) -> int | None:
-        """Worker processes of a ``shared`` vector env: the number written, or None for ``auto`` (the CPU count)."""
+        """Blocks of a ``shared`` vector env: the number written, or None for ``auto`` (the CPU count)."""
         workers = self.vec_env["workers"]
         return None if workers == "auto" else int(workers)
 
@@ -265,6 +265,8 @@ def _check_vec_env(vec_env: dict[str, Any], where: str) -> None:
         raise ValueError(f"{where}: vec_env.kind must be one of {', '.join(VEC_ENV_KINDS)}, got {vec_env['kind']!r}")
     if vec_env["workers"] != "auto":
         positive_int(f"{where}: vec_env.workers", vec_env["workers"])
+    if not isinstance(vec_env["in_process"], bool):
+        raise ValueError(f"{where}: vec_env.in_process must be true or false, got {vec_env['in_process']!r}")
 
 
 def section_key(data: dict[str, Any], env_id: str) -> str | None:

@@ -249,6 +249,7 @@ def build_vec_env_stack(
         raise ValueError(f"schedule {cfg.schedule!r} asks for unknown intrinsic reward {schedule.intrinsic!r}")
     venv = make_vec_env(env_id, {**env_kwargs, "reward": schedule.mode_at(point.start)},
                         int(run.manifest["n_envs"]), vec_env=str(cfg.vec_env), workers=recipe.vec_env_workers(),
+                        in_process=bool(recipe.vec_env["in_process"]),
                         start_method=cfg.start_method)
     try:
         if schedule.intrinsic == "rnd":
