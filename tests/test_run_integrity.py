@@ -26,6 +26,7 @@ import tolman  # noqa: F401  (registers the Tolman/* ids)
 from tolman.agents.rundir.checkpoints import find_valid_checkpoint, list_checkpoints
 from tolman.agents.rundir.lock import LOCK_NAME, RunDirLocked, lock_holder, run_dir_lock
 from tolman.agents.train import TrainConfig, train
+from tolman.agents.train.envs import cpu_count
 from tolman.cli import main as cli_main
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -289,10 +290,16 @@ def test_switches_recorded_exactly_across_a_sigkill_and_resume(tmp_path: Path, r
 # ------------------------------------------------------------------------------------------ worker failure
 
 
+@pytest.mark.parametrize("vec_env", ["subproc", "shared"])
 def test_a_dead_env_worker_fails_the_run_cleanly_and_resume_completes(tmp_path: Path, trainer: Path,
-                                                                      recipe: str) -> None:
+                                                                      recipe: str, vec_env: str) -> None:
+    """SB3's one process per env (2 workers), and the shared-memory vector env (env 0 stepped by the trainer,
+    env 1 by one worker)."""
+    if vec_env == "shared" and cpu_count() < 2:
+        pytest.skip("the shared vector env starts a worker process only with 2 or more CPUs")
+    n_workers = {"subproc": 2, "shared": 1}[vec_env]
     out = tmp_path / "run"
-    args = cli_args(out, recipe, 1024, vec_env="subproc")
+    args = cli_args(out, recipe, 1024, vec_env=vec_env)
     proc = subprocess.Popen([sys.executable, str(trainer), *args], cwd=ROOT, stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True)
     try:
@@ -302,8 +309,8 @@ def test_a_dead_env_worker_fails_the_run_cleanly_and_resume_completes(tmp_path: 
             time.sleep(0.05)
         family = psutil.Process(proc.pid).children(recursive=True)  # resource tracker, forkserver, workers
         workers = [p for p in family if p.ppid() != proc.pid]
-        assert len(workers) == 2, [p.cmdline() for p in family]
-        workers[1].send_signal(signal.SIGKILL)
+        assert len(workers) == n_workers, [p.cmdline() for p in family]
+        workers[-1].send_signal(signal.SIGKILL)
         code = proc.wait(timeout=30)  # today's failure: it never returns
         err = stderr_lines(proc.communicate()[1])
     finally:
@@ -311,7 +318,7 @@ def test_a_dead_env_worker_fails_the_run_cleanly_and_resume_completes(tmp_path: 
             proc.kill()
     assert code == 1
     assert len([line for line in err if line.startswith("tolman:") and "warning" not in line]) == 1, "\n".join(err)
-    assert err[-1].startswith("tolman: error: env worker") and f"PID {workers[1].pid}" in err[-1], err
+    assert err[-1].startswith("tolman: error: env worker") and f"PID {workers[-1].pid}" in err[-1], err
     assert "killed by SIGKILL" in err[-1] and "--resume" in err[-1]
     m = manifest(out)
     assert m["status"] == "failed" and m["resumable"]
