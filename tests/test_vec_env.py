@@ -204,3 +204,18 @@ def test_seeded_run_identical_to_subproc(tmp_path: Path) -> None:
     assert manifests["shared"]["vec_env"] == "shared" and manifests["shared"]["vec_env_workers"] >= 1
     assert manifests["shared"]["stage_switches"] == manifests["subproc"]["stage_switches"]
     assert run_files(outs["shared"]) == run_files(outs["subproc"])
+
+
+def test_bench_vec_env_cli(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from tolman.cli import main as cli_main
+
+    csv = tmp_path / "bench" / "vec.csv"
+    assert cli_main(["bench", "vec-env", "--steps", "5", "--rounds", "1", "--n-envs", "2", "--csv", str(csv)]) == 0
+    lines = csv.read_text().splitlines()
+    header = lines[0].split(",")
+    assert header[:4] == ["env_id", "vec_env", "round", "n_envs"] and "ms_per_step" in header
+    rows = [dict(zip(header, line.split(","), strict=True)) for line in lines[1:]]
+    assert [r["vec_env"] for r in rows] == ["dummy", "subproc", "shared", "shared:no-local"]
+    assert all(float(r["ms_per_step"]) > 0 and float(r["vs_dummy"]) > 0 for r in rows)
+    assert [r["workers"] for r in rows] == ["1", "2", "2", "2"]
+    assert "half the envs cost" in capsys.readouterr().out

@@ -34,7 +34,8 @@ from tolman.bench import CSV_HELP, default_csv
 from tolman.schedules import parse_steps
 from tolman.validation import positive_int
 
-__all__ = ["add_bench_leaderboard_parser", "add_bench_sweep_parser", "add_bench_train_parser"]
+__all__ = ["add_bench_leaderboard_parser", "add_bench_sweep_parser", "add_bench_train_parser",
+           "add_bench_vec_env_parser"]
 
 
 def _run_train_bench(args: argparse.Namespace) -> int:
@@ -100,6 +101,52 @@ def add_bench_train_parser(bench_subparsers: Any) -> argparse.ArgumentParser:
     parser.add_argument("--csv", type=Path, default=default_csv("train"), help=CSV_HELP)
     parser.set_defaults(func=_run_train_bench)
     return parser
+
+
+def _run_vec_env_bench(args: argparse.Namespace) -> int:
+    from tolman.agents.bench.vec_env import VEC_ENV_SETUPS, measure_forward, measure_vec_env
+    from tolman.agents.train.envs import check_env_id, cpu_count
+    from tolman.agents.train.recipes import load_recipe
+    from tolman.bench import _print_table
+
+    check_env_id(args.env)
+    recipe = load_recipe(args.recipe, args.env)
+    n_envs = positive_int("--n-envs", args.n_envs) if args.n_envs is not None else int(recipe.n_envs or cpu_count())
+    steps = positive_int("--steps", parse_steps(args.steps))
+    rounds = positive_int("--rounds", args.rounds)
+    workers = cpu_count()
+    rows: list[Any] = []
+    for round_index in range(rounds):
+        base = None
+        for label, kind, in_process in VEC_ENV_SETUPS:
+            row = measure_vec_env(args.env, args.recipe, label, kind, in_process, n_envs=n_envs, workers=workers,
+                                  steps=steps, round_index=round_index)
+            base = row.ms_per_step if kind == "dummy" else base
+            row.vs_dummy = round(base / row.ms_per_step, 3) if base else None
+            print(f"  round {round_index} {label:>16}: {row.ms_per_step:.3f} ms per step of {n_envs} envs", flush=True)
+            rows.append(row)
+    forwards = [measure_forward(args.env, args.recipe, n, repeats=300) for n in (n_envs, max(1, n_envs // 2))]
+    atomic_write_csv(args.csv, [asdict(r) for r in rows])
+    _print_table(rows)
+    print(f"\npolicy forward of {args.recipe} (1 thread): "
+          + ", ".join(f"{f.ms_per_forward:.3f} ms for {f.n_envs} envs" for f in forwards)
+          + f"; half the envs cost {forwards[1].ms_per_forward / forwards[0].ms_per_forward:.2f} of all"
+          " (double-buffered sampling pays only when this is near 0.5)")
+    print(f"wrote {args.csv}")
+    return 0
+
+
+def add_bench_vec_env_parser(subparsers: Any) -> None:
+    """``tolman bench vec-env``: one step of all training envs per vector env, and the forward for all vs half."""
+    parser = subparsers.add_parser("vec-env", help="ms per step of the training envs per vector env (dummy, subproc, "
+                                                   "shared), and the policy forward for all envs vs half of them")
+    parser.add_argument("--env", default="Tolman/CrossMaze-v0", help="env id (default: Tolman/CrossMaze-v0)")
+    parser.add_argument("--recipe", default="default", help="recipe whose env kwargs and policy are used")
+    parser.add_argument("--n-envs", type=int, default=None, help="envs (default: the recipe's)")
+    parser.add_argument("--steps", default="600", help="timed steps of all envs per measurement (default 600)")
+    parser.add_argument("--rounds", type=int, default=2, help="alternation rounds (default 2)")
+    parser.add_argument("--csv", type=Path, default=default_csv("vec_env"), help=CSV_HELP)
+    parser.set_defaults(func=_run_vec_env_bench)
 
 
 def _run_sweep_bench(args: argparse.Namespace) -> int:
