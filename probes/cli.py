@@ -182,6 +182,25 @@ def _heatmap(args: argparse.Namespace) -> int:
     return 0
 
 
+def _choice(args: argparse.Namespace) -> int:
+    from tolman.probes import choice as choice_probe
+
+    runs = _runs(args)
+    results = []
+    for run in runs:
+        _, summary = choice_probe.probe(run, run.select(args.checkpoints), episodes=args.episodes, seed=args.seed,
+                                        max_steps=args.max_steps, progress=_progress(args))
+        shown = [r for r in summary if r["option"] in ("map", "response", "none")]
+        _print(f"{run.name}: wrote {run.probe_dir / choice_probe.CSV}, {choice_probe.SUMMARY_CSV} and choice.png "
+               "(shares matching each prediction, and episodes without a choice; exact 95 % CIs)", shown,
+               ("step", "condition", "option", "prediction", "count", "n", "share", "ci_low", "ci_high", "chance",
+                "p_above_chance"))
+        results.append((run, summary))
+    if out := _compare(args, runs):
+        print(f"wrote {choice_probe.plot_comparison(out / 'choice.png', results)}")
+    return 0
+
+
 def _map_decoding(args: argparse.Namespace) -> int:
     from tolman.probes import map_decoding as decoding_probe
 
@@ -256,13 +275,13 @@ def _sharpness(args: argparse.Namespace) -> int:
 
 
 # ------------------------------------------------------------------------------------------------ parser
-def _common(parser: argparse.ArgumentParser, *, runs_optional: bool = False) -> None:
+def _common(parser: argparse.ArgumentParser, *, runs_optional: bool = False, checkpoints: str = "all") -> None:
     parser.add_argument("run_dirs", nargs="*" if runs_optional else "+", type=Path, metavar="RUN_DIR")
     parser.add_argument("--out", type=Path, default=Path("results/probes"),
                         help="comparison plots when several RUN_DIRs are given (default: results/probes)")
     parser.add_argument("--seed", type=int, default=0, help="seed of episodes, batches and directions (default 0)")
-    parser.add_argument("--checkpoints", default="all",
-                        help="all, last, first,last, every:K or comma-separated steps (default: all)")
+    parser.add_argument("--checkpoints", default=checkpoints,
+                        help=f"all, last, first,last, every:K or comma-separated steps (default: {checkpoints})")
     parser.add_argument("--torch-threads", type=int, default=1, help="torch intra-op threads (default 1)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bars")
 
@@ -339,6 +358,14 @@ def add_probe_parser(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument("--bins-per-cell", type=int, default=4, help="occupancy bins per maze cell and side (default 4)")
     _split(p, "eval")
     p.set_defaults(func=_heatmap)
+
+    p = parsers["choice"] = sub.add_parser(
+        "choice", help="first route/arm/bearing chosen in test episodes vs a map's and a habit's prediction")
+    _common(p, checkpoints="last")
+    p.add_argument("--episodes", type=int, default=20, help="episodes per test condition and checkpoint (default 20)")
+    p.add_argument("--max-steps", type=int, default=3000,
+                   help="steps after which an episode without a choice counts as 'none' (default 3000)")
+    p.set_defaults(func=_choice)
 
     p = parsers["map-decoding"] = sub.add_parser("map-decoding", help="linear decoding of position and goal from h_t")
     _common(p)

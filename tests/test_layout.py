@@ -7,6 +7,7 @@ import inspect
 import re
 from importlib import resources
 
+import gymnasium as gym
 import pytest
 from conftest import BUILTIN_IDS, SMALL
 
@@ -15,13 +16,23 @@ from tolman.layout import GOAL_DIGITS, LEGEND, SPAWN, WALL, load_layout, parse_l
 from tolman.registry import env_ids, get_spec
 
 #: Changing a shipped layout changes its hash, and so the meaning of every result on it: bump the env version.
-GOLDEN_HASHES = {"cross": "3e58c2a0a5f0fa75", "playroom": "f10fcc68ff3778fa", "room": "afb18805c1fccb9b"}
+GOLDEN_HASHES = {"cross": "3e58c2a0a5f0fa75", "playroom": "f10fcc68ff3778fa", "room": "afb18805c1fccb9b",
+                 "detour": "3e90224cf2b225c0", "latent": "ca0742e696af70de", "shortcut": "8c833b76031ab78b",
+                 "fourobjects": "2b1d6973ca767e11", "fourobjects3": "e14523ece8504be6"}
 
 
 def layout_source(env_id: str) -> str:
-    """The layout an id builds: its registered ``layout`` kwarg, else its class's default."""
+    """The layout an id builds: its registered ``layout`` kwarg, else its class's default, else (a class that picks
+    its layout from another kwarg, as FourObjects from ``level``) the one a built env loaded."""
     spec = get_spec(env_id)
-    return spec.kwargs.get("layout", inspect.signature(env_class(env_id)).parameters["layout"].default)
+    default = spec.kwargs.get("layout", inspect.signature(env_class(env_id)).parameters["layout"].default)
+    if default is not None:
+        return default
+    env = gym.make(env_id, **SMALL)
+    try:
+        return env.unwrapped.layout.name.removesuffix(".txt")
+    finally:
+        env.close()
 
 
 def _shipped() -> list[str]:
@@ -59,7 +70,7 @@ GOOD = """; a comment line
 
 # (case, text, line of the error or None where no single line is at fault)
 BAD = [
-    ("unknown character", "; x\n#####\n#S.0#\n#.x.#\n#####\n", 4),
+    ("unknown character", "; x\n#####\n#S.0#\n#.X.#\n#####\n", 4),
     ("non-rectangular", "#####\n#S.0#\n#..#\n#####\n", 3),
     ("not enclosed: open edge row", "#####\n#S.0#\n##.##\n", 3),
     ("not enclosed: open side", "; x\n\n#####\n#S.0.\n#####\n", 4),
@@ -114,6 +125,9 @@ def test_info_layout_hash_matches_the_layout(env_id: str, make_env) -> None:
     source = layout_source(env_id)
     expected = load_layout(source).hash
     assert expected == GOLDEN_HASHES.get(source, expected), "a shipped layout changed: bump the env version"
+    walled = getattr(env.unwrapped, "walled_cells", "")  # a variant that closes labelled cells (Shortcut's training)
+    if walled:
+        expected = load_layout(source).with_walls(walled).hash
     assert env.unwrapped.layout.hash == expected
     _, info = env.reset(seed=0)
     assert info["layout_hash"] == expected

@@ -43,6 +43,7 @@ def _setup(tmp: Path) -> None:
 
 
 SWEEP = ["sweep", "--envs", "Tolman/RoomSeen-v0", "--schedules", "sparse", "--steps", "1000"]
+TRAIN_ANY = ["train", "--env", "CartPole-v1", "--steps", "64", "--out", "r", "--vec-env", "dummy"]
 
 #: (id, argv, what the one line must contain)
 ROWS: list[tuple[str, list[str], str]] = [
@@ -83,6 +84,15 @@ ROWS: list[tuple[str, list[str], str]] = [
     ("sweep-out-file", [*SWEEP, "--dry-run", "--out", "afile.txt"], "--out"),
     ("sweep-out-file-real", [*SWEEP, "--out", "afile.txt"], "--out"),
     ("sweep-env-kwargs", [*SWEEP, "--out", "s", "--env-kwargs", '{"bogus": 1}'], "--env-kwargs"),
+    # train --potential: refused before a RUN_DIR or a worker exists (a non-float Φ at the check's one reset)
+    *[(f"train-potential-{name}", [*TRAIN_ANY, "--potential", potential], "--potential")
+      for name, potential in (("missing-module", "no_such_module_xyz:phi"),
+                              ("missing-function", "tolman.testbeds:nope"), ("wrong-signature", "operator:not_"),
+                              ("non-float", "operator:is_"), ("not-a-reference", "tolman.testbeds"))],
+    ("train-success-without-potential", [*TRAIN_ANY, "--success", "tolman.testbeds:terminated_with_reward"],
+     "--success"),
+    ("train-success-signature", [*TRAIN_ANY, "--potential", "tolman.testbeds:cartpole_upright", "--success",
+                                 "operator:not_"], "--success"),
 ]
 
 

@@ -428,6 +428,19 @@ def test_env_kwargs_compare_as_the_manifest_stores_them() -> None:
         "env kwargs max_episode_steps=50, not max_episode_steps=40"]
 
 
+def test_reward_wrapper_is_part_of_the_run_identity() -> None:
+    """A run trained under --potential resumed with another (or none) would splice two reward functions; a manifest
+    from before the keys existed reads as no wrapper."""
+    from tolman.agents.train.resume import identity_differences
+
+    base = {"env_id": "CartPole-v1", "schedule": "dense", "seed": 0, "steps": 100, "recipe": "default"}
+    old = {"config": {**base, "potential": "pkg.mod:phi", "success": None}}
+    assert identity_differences(old, {**base, "potential": "pkg.mod:phi", "success": None}) == []
+    assert identity_differences(old, {**base, "potential": "pkg.mod:other", "success": None}) == [
+        "potential='pkg.mod:phi', not 'pkg.mod:other'"]
+    assert identity_differences({"config": base}, {**base, "potential": None, "success": None}) == []
+
+
 def test_git_info_counts_only_code_changes_as_dirty(tmp_path: Path) -> None:
     """A README or results edit while a sweep starts trials changes nothing a trial computes, so it must not mark
     the run dirty (the leaderboard refuses to pool dirty runs with clean ones); a change under a code path must,

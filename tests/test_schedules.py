@@ -61,7 +61,7 @@ def test_builtin_list_is_complete():
     assert set(BUILTIN_SCHEDULES) == {"sparse", "dense", "rnd"} | {
         f"{d}-c{k}" for d in ("s2d", "d2s") for k in (1, 2, 3)
     }
-    assert STAGE_MODES == ("sparse", "dense", "none")
+    assert STAGE_MODES == ("sparse", "dense", "none", "goal")
 
 
 @pytest.mark.parametrize(

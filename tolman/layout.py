@@ -6,7 +6,9 @@ origin at the south-west corner of the grid, so cell ``(row, col)`` spans
 ``x ∈ [col·s, (col+1)·s]`` and ``y ∈ [(H-1-row)·s, (H-row)·s]`` for cell size ``s``.
 
 Legend (see :data:`LEGEND`): ``#`` wall, ``.`` floor, ``S`` spawn cell, ``0``-``9`` goal cells,
-``G`` goal zone, ``C`` curtain (a visual-only panel the agent walks through).
+``G`` goal zone, ``C`` curtain (a visual-only panel the agent walks through), and ``a``-``z`` *labelled*
+floor: open floor everywhere (geometry, motion, the top-down map) whose letters a maze gives a meaning of its own
+(a route's first cell, a blind alley, a block site; :meth:`Layout.with_walls` closes such cells).
 """
 
 from __future__ import annotations
@@ -25,6 +27,8 @@ SPAWN = "S"
 GOAL_ZONE = "G"
 CURTAIN = "C"
 GOAL_DIGITS = "0123456789"
+#: Labelled floor cells: floor to the engine, named by the maze that uses them (its docstring says how).
+LABELS = "abcdefghijklmnopqrstuvwxyz"
 
 LEGEND: dict[str, str] = {
     WALL: "wall",
@@ -33,6 +37,7 @@ LEGEND: dict[str, str] = {
     GOAL_ZONE: "goal zone",
     CURTAIN: "curtain (visual only, no collision)",
     **{d: f"goal {d}" for d in GOAL_DIGITS},
+    **{a: f"labelled floor {a}" for a in LABELS},
 }
 
 
@@ -73,6 +78,17 @@ class Layout:
     def world_to_cell(self, x: float, y: float) -> tuple[int, int]:
         s = self.cell_size
         return self.height - 1 - int(np.floor(y / s)), int(np.floor(x / s))
+
+    def with_walls(self, chars: str) -> Layout:
+        """A copy with every cell whose character is in ``chars`` turned into wall (a block, a closed arm),
+        parsed and hashed anew, so ``info["layout_hash"]`` tells the variants apart.
+
+        :raises ValueError: a goal or spawn cell becomes unreachable (the message names the variant).
+        """
+        if not chars or not set(chars) <= set(LABELS):
+            raise ValueError(f"with_walls: chars must be labelled-floor letters a-z, got {chars!r}")
+        rows = ["".join(WALL if ch in chars else ch for ch in row) for row in self.rows]
+        return parse_layout("\n".join(rows), source=f"{self.name} with {chars!r} walled", cell_size=self.cell_size)
 
     def goal_indices(self) -> list[int]:
         return sorted({int(ch) for row in self.rows for ch in row if ch in GOAL_DIGITS})

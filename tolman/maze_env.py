@@ -18,7 +18,14 @@ from gymnasium import spaces
 from tolman.geometry import region_meshes, static_maze_mesh
 from tolman.kinematics import Motion
 from tolman.layout import Layout, load_layout
-from tolman.potentials import RadialPotential, RingPotential, check_reward_mode, shaping
+from tolman.potentials import (
+    REWARD_FREE,
+    SHAPED_MODES,
+    RadialPotential,
+    RingPotential,
+    check_reward_mode,
+    shaping,
+)
 from tolman.regions import RegionMap
 from tolman.textures import Atlas, build_atlas, cached_atlas_png
 from tolman.tiles import TILE_SIZE, TileSpec, render_tiles
@@ -188,6 +195,10 @@ class TolmanEnv(gym.Env):
     def _sample_episode(self) -> Episode:
         raise NotImplementedError
 
+    def _after_move(self) -> None:
+        """Called once per step right after the agent moved, before the task is judged: per-episode counters
+        (the latent maze's blind-alley entries) update here; ``_task`` must stay free of side effects."""
+
     def _task(self, x: float, y: float) -> tuple[float, bool, bool]:
         """Unshaped task reward of arriving at (x, y) (living penalty included), terminated, success."""
         raise NotImplementedError
@@ -204,7 +215,8 @@ class TolmanEnv(gym.Env):
         check_reward_mode(mode)
 
     def set_reward(self, mode: str) -> None:
-        """Switch the reward mode from the next ``reset()`` on, so no episode is shaped half one way."""
+        """Switch the reward mode (``sparse``, ``dense`` or the reward-free ``none``) from the next ``reset()`` on,
+        so no episode is shaped half one way."""
         self._check_reward(mode)
         self._next_reward_mode = mode
 
@@ -258,6 +270,7 @@ class TolmanEnv(gym.Env):
             raise ValueError(f"action must be an int in [0, 3), got {action!r}")
         self._x, self._y, self._yaw = self.motion.step(self._x, self._y, self._yaw, int(action))
         self._steps += 1
+        self._after_move()
         sparse, terminated, success = self._task(self._x, self._y)
         # ``gym.make`` gives the unwrapped env a spec with ``max_episode_steps=None``, so the env can't read the
         # TimeLimit's horizon there: subclasses that pay a timeout penalty name the step in ``timeout_steps``.
@@ -265,10 +278,13 @@ class TolmanEnv(gym.Env):
             sparse += self._timeout_penalty()
         # Φ(s') := 0 on termination; kept on truncation (the TimeLimit truncates after we return).
         phi_next = 0.0 if terminated else self.potential()
-        shaped = shaping(self.shaping_gamma, self._phi, phi_next, terminated) if self.reward_mode == "dense" else 0.0
+        shaped = (shaping(self.shaping_gamma, self._phi, phi_next, terminated)
+                  if self.reward_mode in SHAPED_MODES else 0.0)
         self._phi = phi_next
         obs = self._observe()
-        return obs, sparse + shaped, terminated, False, self._info(sparse, shaped, success)
+        # Reward-free mode: the learner gets nothing, the info still reports the task's reward and success.
+        paid = 0.0 if self.reward_mode == REWARD_FREE else sparse + shaped
+        return obs, paid, terminated, False, self._info(sparse, shaped, success)
 
     def _timeout_penalty(self) -> float:
         return 0.0
@@ -364,7 +380,12 @@ class TolmanEnv(gym.Env):
             "is_success": success,
             "layout_hash": self.layout.hash,
             "reward_mode": self.reward_mode,
+            **self._extra_info(),
         }
+
+    def _extra_info(self) -> dict[str, Any]:
+        """Maze-specific ground truth added to every ``info`` (e.g. the latent maze's blind-alley entries)."""
+        return {}
 
     # ------------------------------------------------------------- lifecycle
     def close(self) -> None:

@@ -12,13 +12,28 @@ from dataclasses import dataclass
 
 #: The reward modes every env's ``reward=`` kwarg and ``set_reward`` accept, and so the modes a schedule stage
 #: may name (:data:`tolman.schedules.STAGE_MODES` is this tuple): the one place to grow when a mode is added.
-REWARD_MODES: tuple[str, ...] = ("sparse", "dense")
+#: ``none`` is reward-free exploration (Blodgett's latent-learning groups): the learner gets 0 every step (no
+#: task reward, no shaping), while ``info["sparse_reward"]`` and ``info["is_success"]`` still report what the
+#: sparse task would pay, so logged returns and success compare across schedules.
+REWARD_MODES: tuple[str, ...] = ("sparse", "dense", "none")
+
+#: The mode in which the learner is paid nothing (:data:`REWARD_MODES`).
+REWARD_FREE = "none"
+
+#: Modes only some envs accept: the middle stage of a three-stage curriculum. ``goal`` is the FourObjects rooms'
+#: Stage-2 (the goal's potential alone; their ``dense`` is Stage-3, the goal's and the wrong objects'). A schedule
+#: stage may name them (:data:`tolman.schedules.STAGE_MODES`); an env takes one only where it passes it to
+#: :func:`check_reward_mode` as ``extra``, so every other env rejects it at construction or ``set_reward``.
+CURRICULUM_MODES: tuple[str, ...] = ("goal",)
+
+#: The modes in which the learner is paid the shaping term on top of the task reward.
+SHAPED_MODES: tuple[str, ...] = ("dense", "goal")
 
 
-def check_reward_mode(mode: str) -> str:
-    """:raises ValueError: ``mode`` is not one of :data:`REWARD_MODES` (the message names ``reward``)."""
-    if mode not in REWARD_MODES:
-        raise ValueError(f"reward must be one of {REWARD_MODES}, got {mode!r}")
+def check_reward_mode(mode: str, extra: tuple[str, ...] = ()) -> str:
+    """:raises ValueError: ``mode`` is not one of :data:`REWARD_MODES` or ``extra`` (the message names ``reward``)."""
+    if mode not in REWARD_MODES + extra:
+        raise ValueError(f"reward must be one of {REWARD_MODES + extra}, got {mode!r}")
     return mode
 
 

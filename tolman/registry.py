@@ -21,6 +21,10 @@ __all__ = ["BUILTIN_SPECS", "check_ids", "default_env_kwargs", "env_accepts", "e
 
 _MAZE_BUDGET = TransitionBudget(total_steps=10_000_000, c_points=(1_000_000, 2_000_000, 3_000_000))
 _ROOM_BUDGET = TransitionBudget(total_steps=1_000_000, c_points=(50_000, 100_000, 250_000))
+#: FourObjects: the paper's N = 1M updates (C at 1M/2M/3M, one env step per update as for the rooms above), three
+#: stages (s2d-cK: the goal's bonus from C_K, the wrong objects' from C_K + 1M); 5M leaves C3's Stage-3 1M steps.
+_FOUR_OBJECTS_BUDGET = TransitionBudget(total_steps=5_000_000, c_points=(1_000_000, 2_000_000, 3_000_000),
+                                        stages=("sparse", "goal", "dense"))
 
 #: The built-in benchmark, in the order of docs, benches and tests. Budgets: the paper's "hyperparams" table
 #: (10M frames with C at 1M/2M/3M for the Minecraft mazes, 1M with 50k/100k/250k for the ViZDoom rooms).
@@ -39,6 +43,24 @@ BUILTIN_SPECS: tuple[MazeSpec, ...] = (
         family="maze", budget=_MAZE_BUDGET,
         summary="a toddler playroom: 20-40 toys between a blue spawn zone and a red goal zone",
     ),
+    # Tolman's own tests of a cognitive map (docs/classic.md); the paper's maze limit, random walks in the docstrings.
+    MazeSpec(
+        "Tolman/Detour-v0", "tolman.mazes.detour:DetourEnv", 20_000,
+        EvalSplit(kwargs={"block": "B"}, split="block_b"),  # the block that tells a map from a habit hierarchy
+        family="maze", summary="Tolman & Honzik's detour problem: three paths to the goal, block A or B at test",
+        variant_keys=("block",),
+    ),
+    MazeSpec(
+        "Tolman/LatentMaze-v0", "tolman.mazes.latent_maze:LatentMazeEnv", 20_000,
+        EvalSplit.training_env(),  # Blodgett's measure is errors in the very maze explored
+        family="maze", summary="Blodgett's six-unit T-maze for latent learning: errors are blind-alley entries",
+    ),
+    MazeSpec(
+        "Tolman/Shortcut-v0", "tolman.mazes.shortcut:ShortcutEnv", 20_000,
+        EvalSplit(kwargs={"phase": "test"}, split="shortcut"),  # route closed, seven arms open
+        family="maze", summary="Tolman, Ritchie & Kalish's sunburst: an indirect route, then seven arms at test",
+        variant_keys=("phase",),
+    ),
     MazeSpec(
         "Tolman/RoomSeen-v0", "tolman.mazes.two_object_room:TwoObjectRoomEnv", 50,
         EvalSplit("Tolman/RoomUnseen-v0", split="unseen"), kwargs={"wall_set": "seen"},
@@ -51,6 +73,15 @@ BUILTIN_SPECS: tuple[MazeSpec, ...] = (
         family="room", budget=_ROOM_BUDGET,
         summary="the same task with three wall textures never shown in Seen",
     ),
+    *(MazeSpec(
+        f"Tolman/FourObjects-Level{level}-v0", "tolman.mazes.four_objects:FourObjectsEnv", limit,
+        EvalSplit.training_env(),  # the paper reports success on the level trained on
+        kwargs={"level": level}, family="room", budget=_FOUR_OBJECTS_BUDGET, summary=summary,
+    ) for level, limit, summary in (
+        (1, 25, "ViZDoom-FourObjects Level 1: touch the target of four objects at fixed places, wall textures vary"),
+        (2, 25, "ViZDoom-FourObjects Level 2: four objects at random places"),
+        (3, 37, "ViZDoom-FourObjects Level 3: random places, wall textures vary, extra walls"),
+    )),
 )
 
 _SPECS: dict[str, MazeSpec] = {}

@@ -12,13 +12,18 @@ and the per-environment transition points C1/C2/C3 live in :mod:`tolman.agents.t
 
 Spec grammar accepted by :func:`parse_schedule`::
 
-    sparse | dense | rnd                       single stage (rnd = sparse + RND intrinsic reward)
+    sparse | dense | none | rnd                single stage (none = reward-free; rnd = sparse + RND bonus)
     s2d-c1 | s2d-c2 | s2d-c3                   sparse -> dense at C1 / C2 / C3
     d2s-c1 | d2s-c2 | d2s-c3                   dense -> sparse at C1 / C2 / C3
     s2d@T | d2s@T                              two stages, switch at step T
     MODE>MODE@T1>MODE@T2...                    any number of stages; each later stage says where it starts
 
 Steps are integers or ``250k``, ``1M``, ``1.5M``, ``1e6``, ``250_000``.
+
+``none`` is the reward-free mode of Blodgett's latent-learning groups: ``none`` (never rewarded) and
+``none>sparse@T`` (rewarded from step T on) are ordinary schedules, their switches recorded like any other;
+the learner is paid 0 in a ``none`` stage while ``info["sparse_reward"]`` keeps reporting the task reward
+(:data:`tolman.potentials.REWARD_MODES`).
 """
 
 from __future__ import annotations
@@ -30,7 +35,7 @@ from dataclasses import dataclass
 from decimal import Decimal, InvalidOperation
 from typing import Any
 
-from tolman.potentials import REWARD_MODES
+from tolman.potentials import CURRICULUM_MODES, REWARD_MODES
 from tolman.validation import positive_int
 
 __all__ = [
@@ -44,8 +49,9 @@ __all__ = [
     "uses_c_points",
 ]
 
-#: Reward modes a stage may name: the envs' own (:data:`tolman.potentials.REWARD_MODES`), not a copy.
-STAGE_MODES: tuple[str, ...] = REWARD_MODES
+#: Reward modes a stage may name: the envs' own (:data:`tolman.potentials.REWARD_MODES`), not a copy, and the
+#: curriculum modes only some envs take (:data:`tolman.potentials.CURRICULUM_MODES`: FourObjects' ``goal``).
+STAGE_MODES: tuple[str, ...] = REWARD_MODES + CURRICULUM_MODES
 
 #: Single-stage names that are not reward modes themselves: name -> (env reward mode, intrinsic bonus).
 #: RND keeps the env's task reward sparse and adds its bonus on the learner side, so the env only ever

@@ -23,10 +23,16 @@ DEFAULT_C_FRACTIONS: tuple[float, float, float] = (0.1, 0.2, 0.3)
 
 @dataclass(frozen=True)
 class TransitionBudget:
-    """The paper's training budget for one env and its three transition points, in global env steps."""
+    """The paper's training budget for one env and its three transition points, in global env steps.
+
+    ``stages`` are the reward modes of the env's S2D schedules (``s2d-cK``): ``("sparse", "dense")``, or three for
+    a three-stage curriculum (the FourObjects rooms: ``("sparse", "goal", "dense")``), whose third stage starts one
+    unit ``N = C1`` after ``C_K`` (:mod:`tolman.agents.train.transition_points`), so ``C3 + C1`` must fit.
+    """
 
     total_steps: int
     c_points: tuple[int, int, int]
+    stages: tuple[str, ...] = ("sparse", "dense")
 
     def __post_init__(self) -> None:
         points = tuple(self.c_points)
@@ -35,6 +41,12 @@ class TransitionBudget:
         c1, c2, c3 = points
         if not 0 < c1 < c2 < c3 < self.total_steps:
             raise ValueError(f"need 0 < C1 < C2 < C3 < total_steps, got {self.c_points} / {self.total_steps}")
+        stages = tuple(self.stages)
+        if len(stages) not in (2, 3) or stages[0] != "sparse" or stages[-1] != "dense":
+            raise ValueError(f"stages must be ('sparse', 'dense') or ('sparse', MODE, 'dense'), got {self.stages!r}")
+        if len(stages) == 3 and not c3 + c1 < self.total_steps:
+            raise ValueError(f"a three-stage budget needs C3 + C1 < total_steps, got {self.c_points} / "
+                             f"{self.total_steps}")
 
 
 @dataclass(frozen=True)

@@ -24,7 +24,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from tolman.potentials import check_reward_mode
+from tolman.potentials import REWARD_FREE, check_reward_mode
 
 __all__ = ["FakeMazeEnv"]
 
@@ -154,4 +154,5 @@ class FakeMazeEnv(gym.Env[np.ndarray, np.int64]):
         if self.reward_mode == "dense":
             shaping = self.gamma * self._phi(self._pos) - self._phi(old_pos)
         truncated = self._t >= self._length
-        return self._obs(), sparse_reward + shaping, False, truncated, self._info(sparse_reward, shaping)
+        paid = 0.0 if self.reward_mode == REWARD_FREE else sparse_reward + shaping  # as TolmanEnv.step
+        return self._obs(), paid, False, truncated, self._info(sparse_reward, shaping)

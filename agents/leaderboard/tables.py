@@ -4,7 +4,9 @@
 * ``runs.csv``: one row per RUN_DIR (:data:`RUN_COLUMNS`): what ran (env, kwargs, schedule with its resolved and
   actual transition steps, seed, budget, recipe, code version), its status, the final held-out evaluation of its
   primary goal group (the held-out goal where there is one, else every episode), the area under its held-out
-  success curve, its sharpness when probed and its wall time (``wall_s``, the sum of its sessions).
+  success curve, its sharpness when probed, its map-consistent choice rate when ``tolman probe choice`` ran
+  (``map_choice_rate`` over ``map_choice_n`` test choices; pooled over seeds as IQM with CIs in leaderboard.csv
+  like every metric) and its wall time (``wall_s``, the sum of its sessions).
 * ``leaderboard.csv``, long format, one row per (env, kwargs, split, recipe, schedule, metric)
   (:data:`BOARD_COLUMNS`): IQM with its 95 % stratified-bootstrap CI, the mean, the complete runs it pools and the
   incomplete runs it left out.
@@ -31,6 +33,7 @@ import numpy as np
 
 from tolman.agents.leaderboard.copies import COPY_COLUMNS, flag_copies
 from tolman.agents.leaderboard.stats import DEFAULT_REPS, iqm_estimates, poi_estimates
+from tolman.agents.rundir.files import read_csv
 from tolman.agents.rundir.git_state import tree_id
 from tolman.agents.rundir.results import EVAL_METRICS, RunResults, find_run_dirs, read_run, to_float
 from tolman.registry import variant_kwargs as registry_variant_kwargs
@@ -41,11 +44,12 @@ __all__ = ["BOARD_COLUMNS", "CURVE_COLUMNS", "METRICS", "POI_COLUMNS", "RUN_COLU
 
 #: Metric -> direction: +1 higher is better, -1 lower is better, 0 no direction (no probability of improvement).
 METRICS: dict[str, int] = {"success_rate": 1, "success_tight": 1, "success_auc": 1, "episode_length": -1,
-                           "episode_length_median": -1, "return": 1, "sharpness": 0}
+                           "episode_length_median": -1, "return": 1, "sharpness": 0, "map_choice_rate": 1}
 RUN_COLUMNS = ("run", "run_dir", "status", "env", "kwargs", "split", "recipe", "schedule", "stages", "switch_steps",
                "switched_at", "seed", "steps", "num_timesteps", "max_episode_steps", "eval_protocol", "final_step",
                "n_episodes",
-               "n_unfinished", *METRICS, "wall_s", "code_version", "git_sha", "git_dirty", "tolman_version",
+               "n_unfinished", *METRICS, "map_choice_n", "wall_s", "code_version", "git_sha", "git_dirty",
+               "tolman_version",
                *COPY_COLUMNS)
 BOARD_COLUMNS = ("env", "kwargs", "split", "recipe", "schedule", "steps", "n_runs", "n_incomplete", "metric", "iqm",
                  "mean", "ci_low", "ci_high")
@@ -176,6 +180,20 @@ def _auc(results: RunResults) -> float | None:
     return float(np.sum((v[1:] + v[:-1]) / 2 * np.diff(s)) / (s[-1] - s[0]))
 
 
+def _map_choice(run_dir: Path) -> dict[str, Any]:
+    """``map_choice_rate`` and ``map_choice_n`` from ``probes/choice.csv`` (``tolman probe choice``): the share of
+    the last probed checkpoint's test choices that matched a cognitive map's prediction; empty without the file."""
+    # Read here, not through tolman.probes (which imports torch): the leaderboard is a layer below the probes.
+    path = Path(run_dir) / "probes" / "choice.csv"
+    rows = read_csv(path) if path.is_file() else []
+    steps = [int(r["step"]) for r in rows if str(r.get("step") or "").strip()]
+    hits = [int(r["map_consistent"]) for r in rows if steps and str(r.get("step") or "").strip()
+            and int(r["step"]) == max(steps) and str(r.get("map_consistent") or "").strip()]
+    if not hits:
+        return {"map_choice_rate": None, "map_choice_n": None}
+    return {"map_choice_rate": round(float(np.mean(hits)), 6), "map_choice_n": len(hits)}
+
+
 def run_row(results: RunResults) -> dict[str, Any]:
     """The ``runs.csv`` row of one run (see :data:`RUN_COLUMNS`)."""
     m = results.manifest
@@ -194,7 +212,8 @@ def run_row(results: RunResults) -> dict[str, Any]:
         "final_step": results.final_step,
         "n_episodes": results.n_episodes, "n_unfinished": results.n_unfinished,
         **{k: results.final.get(k) for k in EVAL_METRICS},
-        "success_auc": _auc(results), "sharpness": results.sharpness, "wall_s": _wall_s(m),
+        "success_auc": _auc(results), "sharpness": results.sharpness, **_map_choice(results.run_dir),
+        "wall_s": _wall_s(m),
         "code_version": code_version(m), "git_sha": git.get("sha"), "git_dirty": git.get("dirty"),
         "tolman_version": (m.get("versions") or {}).get("tolman"),
     }

@@ -21,7 +21,7 @@ def add_train_parser(subparsers: Any) -> argparse.ArgumentParser:
     """Add ``train`` to the ``tolman`` subcommands; sets ``func``."""
     parser = subparsers.add_parser(
         "train",
-        help="train RecurrentPPO on a maze under a reward schedule",
+        help="train RecurrentPPO (or PPO) on a maze or any Gymnasium env under a reward schedule",
         description="Train (or resume) one run: one env, one reward schedule, one seed, into RUN_DIR.",
     )
     parser.add_argument("--env", required=True, help="env id, e.g. Tolman/CrossMaze-v0")
@@ -51,6 +51,14 @@ def add_train_parser(subparsers: Any) -> argparse.ArgumentParser:
                         help="vector env of the training envs (default: the recipe's vec_env.kind, 'shared': a worker "
                              "process per CPU, each stepping a block of envs; 'subproc': SB3's one process per env; "
                              "'dummy': in-process)")
+    parser.add_argument("--potential", default=None, metavar="MODULE:FN",
+                        help="potential (obs, info) -> float for an env that does not shape its own rewards (any "
+                             "Gymnasium id): the schedule is applied by tolman.wrappers.RewardSchedule, e.g. "
+                             "tolman.testbeds:lunar_pad_distance")
+    parser.add_argument("--success", default=None, metavar="MODULE:FN",
+                        help="with --potential: success predicate (obs, reward, terminated, truncated, info) -> bool "
+                             "for info['is_success'], e.g. tolman.testbeds:terminated_with_reward (default: the "
+                             "env's own is_success)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.set_defaults(func=run_train)
     return parser
@@ -96,6 +104,8 @@ def run_train(args: argparse.Namespace) -> int:
         env_kwargs=env_kwargs,
         vec_env=args.vec_env,
         progress=False if args.no_progress else None,
+        potential=args.potential,
+        success=args.success,
     )
     try:
         result = train(config)

@@ -72,3 +72,11 @@ class TrainConfig:
     ``threads.update`` (see :class:`~tolman.agents.train.threads.ThreadSwitch`)."""
     progress: bool | None = None
     """Progress bar: True, False, or None for "only on a terminal"."""
+    potential: str | None = None
+    """``module:function`` of a potential ``(obs, info) -> float``: train an env that does not shape its own rewards
+    (any Gymnasium id) inside :class:`tolman.wrappers.RewardSchedule`, which applies the schedule with exactly
+    potential-based shaping at the recipe's ``gamma``; None: the env shapes its own (the tolman envs)."""
+    success: str | None = None
+    """``module:function`` of a success predicate ``(obs, reward, terminated, truncated, info) -> bool`` for
+    ``info["is_success"]`` under ``potential`` (e.g. ``tolman.testbeds:terminated_with_reward``); None: the env's
+    own ``info["is_success"]``, else never."""

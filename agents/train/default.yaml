@@ -75,6 +75,27 @@ room: &room
   # collapsed to touching nothing (held-out success 0-0.075, 2 seeds each); 0.5 with it: 0.325 / 0.325.
   rnd: {coef: 0.5}
 
+# Any Gymnasium env without a tolman spec whose observations are a flat Box (recipes.py: the `vector` section),
+# trained with --potential (tolman.wrappers.RewardSchedule): LunarLander-v3, Testbed/MiniGrid-v0, CartPole-v1.
+# SB3's feed-forward PPO with two 64-unit layers, after RL Zoo's LunarLander PPO (gae_lambda 0.98, 4 epochs,
+# entropy 0.01) at this file's 8 envs; gamma 0.99 is also the shaping's. In-process envs: an MLP env step costs
+# microseconds, less than a worker round trip. Not tuned (docs/training.md, "Any Gymnasium env").
+vector:
+  algo: PPO
+  policy: MlpPolicy
+  n_steps: 256
+  batch_size: 256
+  n_epochs: 4
+  learning_rate: 3.0e-4
+  gamma: 0.99
+  gae_lambda: 0.98
+  ent_coef: 0.01
+  vf_coef: 0.5
+  policy_kwargs: {net_arch: [64, 64]}
+  n_envs: 8
+  eval: {episodes: 20, deterministic: false}
+  vec_env: {kind: dummy}
+
 # Fallback for a family this file does not know (e.g. a user maze registered with its own family): the maze
 # settings, which fit any image-observation TolmanEnv.
 "*":

@@ -18,11 +18,13 @@ from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
 from tolman.agents.train.config import VEC_ENV_KINDS
 from tolman.registry import default_env_kwargs, env_accepts
 from tolman.spec import EvalSplit
+from tolman.wrappers import RewardWrapperSpec
 
 __all__ = [
     "EvalSplit",
     "UnshapedMonitor",
     "VEC_ENV_KINDS",
+    "build_env",
     "check_env_id",
     "default_start_method",
     "default_env_kwargs",
@@ -113,6 +115,8 @@ class _EnvFactory:
     spec: Any
     kwargs: dict[str, Any]
     monitor: bool = True
+    #: wrap the env in :class:`tolman.wrappers.RewardSchedule`, which then takes the ``reward`` kwarg
+    wrapper: RewardWrapperSpec | None = None
 
     def __call__(self) -> gym.Env:
         if mp.parent_process() is not None:
@@ -122,8 +126,18 @@ class _EnvFactory:
             signal.signal(signal.SIGTERM, signal.SIG_IGN)
         import tolman  # noqa: F401  (registers the ids in a fresh worker)
 
-        env = gym.make(self.spec, **self.kwargs)
+        env = build_env(self.spec, self.kwargs, self.wrapper)
         return UnshapedMonitor(env) if self.monitor else env
+
+
+def build_env(spec: Any, kwargs: dict[str, Any], wrapper: RewardWrapperSpec | None = None) -> gym.Env:
+    """``gym.make(spec, **kwargs)``; with ``wrapper``, the env is made without ``reward`` and wrapped in
+    :class:`tolman.wrappers.RewardSchedule` in that mode (the env's own reward is its sparse reward)."""
+    if wrapper is None:
+        return gym.make(spec, **kwargs)
+    kwargs = dict(kwargs)
+    reward = kwargs.pop("reward", "sparse")
+    return wrapper.wrap(gym.make(spec, **kwargs), reward)
 
 
 def default_start_method() -> str:
@@ -141,8 +155,12 @@ def make_vec_env(
     in_process: bool = True,
     start_method: str | None = None,
     monitor: bool = True,
+    wrapper: RewardWrapperSpec | None = None,
 ) -> VecEnv:
     """``n_envs`` copies of ``env_id`` with ``kwargs``, each in an :class:`UnshapedMonitor`.
+
+    :param wrapper: build each env in :class:`tolman.wrappers.RewardSchedule` (:func:`build_env`): an env that does
+        not shape its own rewards.
 
     :param vec_env: one of :data:`VEC_ENV_KINDS`: ``"shared"`` (``workers`` processes, each stepping a block of
         envs, observations in shared memory: :class:`~tolman.agents.train.vec_env.SharedMemoryVecEnv`),
@@ -155,7 +173,7 @@ def make_vec_env(
     if vec_env not in VEC_ENV_KINDS:
         raise ValueError(f"vec_env must be one of {', '.join(VEC_ENV_KINDS)}, got {vec_env!r}")
     spec = gym.spec(env_id)
-    factories: list[Callable[[], gym.Env]] = [_EnvFactory(spec, dict(kwargs), monitor) for _ in range(n_envs)]
+    factories: list[Callable[[], gym.Env]] = [_EnvFactory(spec, dict(kwargs), monitor, wrapper) for _ in range(n_envs)]
     if vec_env == "dummy":
         return DummyVecEnv(factories)
     method = start_method or default_start_method()

@@ -40,6 +40,7 @@ from stable_baselines3.common.vec_env import VecEnv
 from tolman.agents.rundir.files import atomic_write_csv
 from tolman.agents.train.envs import EvalSplit, eval_split_for, make_vec_env
 from tolman.validation import positive_int
+from tolman.wrappers import RewardWrapperSpec
 
 __all__ = ["DEFAULT_EPISODE_LIMIT", "DEFAULT_TIGHT_LIMIT", "EVAL_COLUMNS", "EVAL_SEED_OFFSET", "Actor", "EvalProtocol",
            "HeldOutEvaluator", "ModelActor", "env_episode_limit", "eval_protocol", "eval_rows", "eval_seed", "evaluate",
@@ -157,7 +158,8 @@ class Actor(Protocol):
 
 class ModelActor:
     """An SB3 model (``model.predict``) as an :class:`Actor`; its recurrent state is carried between steps and
-    reset by ``episode_start``, as ``RecurrentPPO.predict`` expects."""
+    reset by ``episode_start``, as ``RecurrentPPO.predict`` expects. A feed-forward model (SB3's ``PPO``) takes the
+    same call and returns ``None`` as its state, so one actor serves both."""
 
     def __init__(self, model: Any, deterministic: bool = False) -> None:
         self.model = model
@@ -299,6 +301,8 @@ class HeldOutEvaluator:
     :param tight_limit: limit of ``success_tight`` (default :data:`DEFAULT_TIGHT_LIMIT`).
     :param held_out_goal: the goal the run never trains on (:meth:`tolman.spec.EvalSplit.held_out_goal`), for
         the ``train`` / ``held_out`` goal groups of a per-goal split; None: no such groups.
+    :param wrapper: the run's :class:`tolman.wrappers.RewardSchedule` (``--potential``), around the eval envs too
+        (in ``sparse`` mode: its ``sparse_reward`` and ``is_success`` are what is measured); None: none.
     """
 
     def __init__(
@@ -315,8 +319,10 @@ class HeldOutEvaluator:
         episode_limit: int | None = None,
         tight_limit: int | None = None,
         held_out_goal: int | None = None,
+        wrapper: RewardWrapperSpec | None = None,
     ) -> None:
         self.split = split
+        self.wrapper = wrapper
         self.max_episode_steps = max_episode_steps  # the run's limit; the manifest records this very value
         self.held_out_goal = held_out_goal if split.per_goal else None
         self.protocol = eval_protocol(split, max_episode_steps, episodes, deterministic=deterministic,
@@ -341,6 +347,7 @@ class HeldOutEvaluator:
         run_seed: int,
         csv_path: Path,
         rows: Sequence[dict[str, Any]] = (),
+        wrapper: RewardWrapperSpec | None = None,
     ) -> HeldOutEvaluator:
         """The evaluator of a run on the registered ``env_id`` with training ``env_kwargs``: the spec's held-out
         split (:func:`~tolman.agents.train.envs.eval_split_for`), the run's episode limit
@@ -352,7 +359,7 @@ class HeldOutEvaluator:
                   "(recorded as eval_env.eval_on_training_env in the manifest)", file=sys.stderr)
         return cls(split, env_kwargs, max_episode_steps=env_episode_limit(env_id, env_kwargs), episodes=episodes,
                    deterministic=deterministic, seed=eval_seed(run_seed), csv_path=csv_path, rows=rows,
-                   held_out_goal=split.held_out_goal(env_id, env_kwargs))
+                   held_out_goal=split.held_out_goal(env_id, env_kwargs), wrapper=wrapper)
 
     def has_step(self, step: int) -> bool:
         """Whether ``eval.csv`` already holds an evaluation at ``step``."""
@@ -384,7 +391,7 @@ class HeldOutEvaluator:
     def _eval_venv(self) -> VecEnv:
         if self._venv is None:  # built at the first evaluation: a run with eval_every=0 builds it only at the end
             self._venv = make_vec_env(self.split.env_id, self.env_kwargs, self.protocol.lanes, vec_env="dummy",
-                                      monitor=False)
+                                      monitor=False, wrapper=self.wrapper)
         return self._venv
 
     def close(self) -> None:

@@ -107,6 +107,7 @@ def initial_manifest(
     device: str,
     point: ResumePoint,
     session: dict[str, Any],
+    reward_wrapper: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     """The manifest a session writes before it starts training; the trainer then only updates its live fields.
 
@@ -116,6 +117,9 @@ def initial_manifest(
     * ``config``: the run's identity (:data:`tolman.agents.train.resume.IDENTITY`: ``env_id`` as the user gave it, which
       may be ``module:Id``, ``schedule``, ``seed``, ``steps``, ``recipe``); a resume must match it;
     * ``env``: ``id`` (the registered id) and ``kwargs``, the final kwargs every training env was built with;
+    * ``reward_wrapper``: None for an env that shapes its own rewards (the tolman envs), else the
+      :class:`tolman.wrappers.RewardSchedule` every training and eval env was built in (``--potential``):
+      ``{"class", "potential", "gamma", "success"}``, the functions as ``module:function`` names;
     * ``eval_env``: ``id``, ``kwargs``, ``split`` (the label in eval.csv) and ``eval_on_training_env`` (true when
       the env has no held-out split and is evaluated on its training env, which the trainer warns about);
     * ``env.max_episode_steps``: the episode limit the training envs ran with (registered, or the
@@ -148,6 +152,7 @@ def initial_manifest(
         "run_name": point.run_dir.name,
         "config": dict(identity),
         "env": {"id": env_id, "kwargs": env_kwargs, "max_episode_steps": max_episode_steps},
+        "reward_wrapper": reward_wrapper,
         "eval_env": eval_env_record(eval_split, env_kwargs),
         "evaluation": evaluation.to_dict(),
         "schedule": {"spec": cfg.schedule, **schedule.to_dict(), "switch_rule": SWITCH_RULE,

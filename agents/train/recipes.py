@@ -3,8 +3,9 @@
 ``agents/train/default.yaml`` is the CPU-efficient recipe and ``agents/train/paper.yaml`` reproduces the paper's
 code; ``--recipe PATH.yaml`` takes any file of the same shape. A section holds
 
-* ``algo`` (only ``RecurrentPPO`` today) and ``policy`` (an SB3 policy name);
-* every other RecurrentPPO keyword (``n_steps``, ``batch_size``, ``gamma``, ...), passed through unchanged,
+* ``algo`` (``RecurrentPPO``, the default, or SB3's feed-forward ``PPO``) and ``policy`` (an SB3 policy name of
+  that algo: ``CnnLstmPolicy``, ``MlpLstmPolicy``... for RecurrentPPO, ``MlpPolicy``, ``CnnPolicy``... for PPO);
+* every other keyword of the algo (``n_steps``, ``batch_size``, ``gamma``, ...), passed through unchanged,
   except ``batch_size: rollout``, which means the whole ``n_steps x n_envs`` rollout at whatever ``n_envs`` the run
   has (see :meth:`Recipe.learner_kwargs`);
 * ``policy_kwargs``, where ``*_class`` values are ``module:attr`` strings (``torch.nn:ReLU``,
@@ -22,8 +23,10 @@ code; ``--recipe PATH.yaml`` takes any file of the same shape. A section holds
   :func:`tolman.agents.train.envs.make_vec_env`).
 
 A section is looked up by the env's id, then by its spec's ``family`` (``maze``, ``room``; see
-:class:`tolman.spec.MazeSpec`), then the ``"*"`` fallback that every built-in recipe file has, so a maze
-registered from a user's own module trains with any recipe. YAML merge keys (``<<: *maze``) share values
+:class:`tolman.spec.MazeSpec`), then, for an env without a tolman spec whose observation space is a flat ``Box``
+(not an image; e.g. LunarLander's 8 numbers, trained with ``--potential``), the ``vector`` section
+(:data:`VECTOR_SECTION`), then the ``"*"`` fallback that every built-in recipe file has, so a maze registered from
+a user's own module trains with any recipe. YAML merge keys (``<<: *maze``) share values
 between sections. The section used is recorded (``Recipe.section``, and so in every manifest).
 """
 
@@ -40,11 +43,14 @@ import yaml
 
 from tolman.validation import positive_int
 
-__all__ = ["BUILTIN_RECIPES", "ROLLOUT_BATCH", "Recipe", "load_recipe", "recipe_path"]
+__all__ = ["BUILTIN_RECIPES", "ROLLOUT_BATCH", "VECTOR_SECTION", "Recipe", "is_vector_space", "load_recipe",
+           "recipe_path", "section_key"]
 
 #: Built-in recipe names -> YAML file next to this module.
 BUILTIN_RECIPES: dict[str, str] = {"default": "default.yaml", "paper": "paper.yaml"}
-_ALGOS = ("RecurrentPPO",)
+_ALGOS = ("RecurrentPPO", "PPO")
+#: The section for an env without a tolman spec whose observations are a flat (non-image) ``Box``.
+VECTOR_SECTION = "vector"
 _TOLMAN_KEYS = ("algo", "policy", "policy_kwargs", "env_kwargs", "eval", "rnd", "n_envs", "normalize", "minibatch",
                 "threads", "vec_env")
 #: ``batch_size`` value meaning "the whole rollout" (n_steps x n_envs).
@@ -146,9 +152,13 @@ class Recipe:
 
     def algo_class(self) -> type:
         """The learner class for :meth:`learner_kwargs`: sb3-contrib's ``RecurrentPPO``, or
-        :class:`~tolman.agents.learners.sequence_ppo.SequencePPO` (its subclass) when the recipe sets ``minibatch``.
-        Load a checkpoint with the same class, ``recipe.algo_class().load(path, ...)``, so its minibatches come back
-        too."""
+        :class:`~tolman.agents.learners.sequence_ppo.SequencePPO` (its subclass) when the recipe sets ``minibatch``,
+        or SB3's ``PPO`` for ``algo: PPO``. Load a checkpoint with the same class, ``recipe.algo_class().load(path,
+        ...)``, so its minibatches come back too."""
+        if self.algo == "PPO":
+            from stable_baselines3 import PPO
+
+            return PPO
         if self.minibatch is not None:
             from tolman.agents.learners.sequence_ppo import SequencePPO
 
@@ -228,8 +238,9 @@ def _resolve_classes(kwargs: dict[str, Any]) -> dict[str, Any]:
 
 def _learner_signature(algo: str) -> inspect.Signature:
     from sb3_contrib import RecurrentPPO
+    from stable_baselines3 import PPO
 
-    return inspect.signature({"RecurrentPPO": RecurrentPPO}[algo].__init__)
+    return inspect.signature({"RecurrentPPO": RecurrentPPO, "PPO": PPO}[algo].__init__)
 
 
 def _learner_params(algo: str) -> set[str]:
@@ -269,21 +280,32 @@ def _check_vec_env(vec_env: dict[str, Any], where: str) -> None:
         raise ValueError(f"{where}: vec_env.in_process must be true or false, got {vec_env['in_process']!r}")
 
 
-def section_key(data: dict[str, Any], env_id: str) -> str | None:
+def is_vector_space(space: Any) -> bool:
+    """Whether ``space`` is a ``Box`` that SB3 does not take for an image (the ``vector`` section's rule)."""
+    from gymnasium import spaces
+    from stable_baselines3.common.preprocessing import is_image_space
+
+    return isinstance(space, spaces.Box) and not is_image_space(space, check_channels=False)
+
+
+def section_key(data: dict[str, Any], env_id: str, observation_space: Any = None) -> str | None:
     """Which section of a recipe file applies to ``env_id``: its own id, else its spec's ``family``
-    (``maze``, ``room``), else the ``"*"`` fallback; None when the file has none of them."""
+    (``maze``, ``room``), else, for an env without a spec whose ``observation_space`` is given and a flat ``Box``
+    (:func:`is_vector_space`), the :data:`VECTOR_SECTION`, else the ``"*"`` fallback; None when the file has none
+    of them."""
     from tolman.registry import get_spec
 
     spec = get_spec(env_id)
     bare = spec.id if spec is not None else env_id.rpartition(":")[2]
-    for key in (bare, spec.family if spec is not None else None, "*"):
+    vector = spec is None and observation_space is not None and is_vector_space(observation_space)
+    for key in (bare, spec.family if spec is not None else None, VECTOR_SECTION if vector else None, "*"):
         if key is not None and key in data:
             return key
     return None
 
 
-def load_recipe(name_or_path: str, env_id: str) -> Recipe:
-    """Load and validate ``env_id``'s section of a recipe.
+def load_recipe(name_or_path: str, env_id: str, observation_space: Any = None) -> Recipe:
+    """Load and validate ``env_id``'s section of a recipe (``observation_space``: see :func:`section_key`).
 
     :raises ValueError: missing file, unreadable YAML, no section for ``env_id``, unknown keys, or a
         ``*_class`` reference that does not import. The check happens before any env is built.
@@ -295,7 +317,7 @@ def load_recipe(name_or_path: str, env_id: str) -> Recipe:
         raise ValueError(f"cannot read recipe {str(path)!r}: {str(exc).splitlines()[0]}") from None
     if not isinstance(data, dict):
         raise ValueError(f"recipe {str(path)!r} must be a mapping of env id -> settings")
-    section_name = section_key(data, env_id)
+    section_name = section_key(data, env_id, observation_space)
     if section_name is None:
         envs = ", ".join(str(k) for k in data if not str(k).startswith("."))
         raise ValueError(f"recipe {name_or_path!r} has no section for {env_id!r}, its family or '*' (it has: {envs})")
@@ -318,6 +340,8 @@ def load_recipe(name_or_path: str, env_id: str) -> Recipe:
                                                         or batch < 2):
         raise ValueError(f"{where}: batch_size must be an int >= 2 or {ROLLOUT_BATCH!r}, got {batch!r}")
     minibatch = section.get("minibatch")
+    if minibatch is not None and algo != "RecurrentPPO":
+        raise ValueError(f"{where}: minibatch (whole-sequence minibatches) needs algo RecurrentPPO, not {algo}")
     if minibatch is not None:
         from tolman.agents.learners.sequence_buffer import MinibatchSpec
 

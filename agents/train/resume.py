@@ -22,13 +22,15 @@ from tolman.agents.rundir.lock import LOCK_NAME
 
 __all__ = ["IDENTITY", "ResumePoint", "identity_differences", "read_manifest", "resume_point", "run_identity"]
 
-#: Config keys that make a RUN_DIR one run: resuming with any other value would splice two runs together.
-IDENTITY = ("env_id", "schedule", "seed", "steps", "recipe")
+#: Config keys that make a RUN_DIR one run: resuming with any other value would splice two runs together. The
+#: last two (the RewardSchedule wrapper's ``--potential`` and ``--success``) are None for a tolman env, and a
+#: manifest written before they existed reads as None too.
+IDENTITY = ("env_id", "schedule", "seed", "steps", "recipe", "potential", "success")
 
 
 def run_identity(config: Any) -> dict[str, Any]:
     """The :data:`IDENTITY` values of a :class:`~tolman.agents.train.config.TrainConfig` (as the user gave them)."""
-    return {key: getattr(config, key) for key in IDENTITY}
+    return {key: getattr(config, key, None) for key in IDENTITY}
 
 
 @dataclass(frozen=True)
@@ -133,8 +135,8 @@ def identity_differences(old: dict[str, Any], identity: dict[str, Any], *, env_k
     :param n_envs: the requested ``n_envs``; None: whatever the run has.
     """
     config = old.get("config") or {}
-    diffs = [f"{key}={config.get(key)!r}, not {identity[key]!r}"
-             for key in IDENTITY if config.get(key) != identity[key]]
+    diffs = [f"{key}={config.get(key)!r}, not {identity.get(key)!r}"
+             for key in IDENTITY if config.get(key) != identity.get(key)]
     had = _manifest_env_kwargs(old)
     if env_kwargs is not None and had is not None and canonical_json(had) != canonical_json(env_kwargs):
         # A different max_episode_steps or obs size would splice two protocols into one timeline.

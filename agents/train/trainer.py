@@ -1,4 +1,4 @@
-"""``train()``: one RecurrentPPO run of one env under one reward schedule, into a self-describing RUN_DIR.
+"""``train()``: one RecurrentPPO (or PPO) run of one env under one reward schedule, into a self-describing RUN_DIR.
 
 RUN_DIR layout::
 
@@ -27,6 +27,14 @@ trained).
 initial manifest (:func:`~tolman.agents.train.manifest.initial_manifest`, which documents the schema), the vec-env
 wrapper stack (:func:`build_vec_env_stack`, the place to add a wrapper), the callbacks, and learning under the
 signal handlers. Held-out evaluation is :class:`~tolman.agents.train.evaluation.HeldOutEvaluator`.
+
+**Any Gymnasium env.** With ``potential`` (``--potential MODULE:FN``) every training and evaluation env is built
+inside :class:`tolman.wrappers.RewardSchedule` at the recipe's ``gamma`` (:class:`~tolman.wrappers.RewardWrapperSpec`,
+recorded as the manifest's ``reward_wrapper``), so an env that does not shape its own rewards runs every schedule;
+its C1–C3 come from :data:`tolman.testbeds.TESTBED_BUDGETS` or the default fractions of ``--steps``, and an env
+without a tolman spec and with flat ``Box`` observations takes the recipe's ``vector`` section. A bad potential
+(no such module or function, a wrong signature, a non-float Φ at the first reset) is a one-line ``ValueError``
+before any file or worker exists.
 """
 
 from __future__ import annotations
@@ -62,7 +70,7 @@ from tolman.agents.train.callbacks import (
     TrainingDiagnostics,
 )
 from tolman.agents.train.config import VEC_ENV_KINDS, TrainConfig, budget_timesteps
-from tolman.agents.train.envs import check_env_id, cpu_count, learner_env_kwargs, make_vec_env
+from tolman.agents.train.envs import build_env, check_env_id, cpu_count, learner_env_kwargs, make_vec_env
 from tolman.agents.train.evaluation import EVAL_COLUMNS, HeldOutEvaluator
 from tolman.agents.train.manifest import initial_manifest, now_iso, package_versions
 from tolman.agents.train.recipes import Recipe, load_recipe
@@ -74,6 +82,7 @@ from tolman.agents.train.transition_points import schedule_for_env
 from tolman.agents.train.vec_env_guard import EnvWorkerDied, worker_failure
 from tolman.schedules import Schedule
 from tolman.validation import positive_int
+from tolman.wrappers import RewardWrapperSpec
 
 # EVAL_COLUMNS is re-exported: eval.csv's columns are defined in tolman.agents.train.evaluation.
 __all__ = [
@@ -122,9 +131,11 @@ def _validate(cfg: TrainConfig) -> None:
 class _Run:
     """The mutable state of one training session: manifest, checkpoints, evaluator, model."""
 
-    def __init__(self, cfg: TrainConfig, schedule: Schedule, run_dir: Path, evaluator: HeldOutEvaluator) -> None:
+    def __init__(self, cfg: TrainConfig, schedule: Schedule, run_dir: Path, evaluator: HeldOutEvaluator,
+                 wrapper: RewardWrapperSpec | None = None) -> None:
         self.cfg = cfg
         self.schedule = schedule
+        self.wrapper = wrapper
         self.run_dir = run_dir
         self.evaluator = evaluator
         self.manifest: dict[str, Any] = {}
@@ -211,7 +222,7 @@ def _device(requested: str) -> str:
 
 def _begin_session(
     cfg: TrainConfig, env_id: str, env_kwargs: dict[str, Any], recipe: Recipe, schedule: Schedule,
-    point: ResumePoint, device: str,
+    point: ResumePoint, device: str, wrapper: RewardWrapperSpec | None = None,
 ) -> _Run:
     """The session's run state, with the initial manifest written (status ``running``)."""
     # The held-out split, the run's episode limit, its held-out goal and the evaluation seed, resolved once
@@ -219,9 +230,9 @@ def _begin_session(
     evaluator = HeldOutEvaluator.for_run(
         env_id, env_kwargs, episodes=int(cfg.eval_episodes or recipe.eval["episodes"]),
         deterministic=bool(recipe.eval["deterministic"]), run_seed=cfg.seed, csv_path=point.run_dir / "eval.csv",
-        rows=point.eval_rows(),
+        rows=point.eval_rows(), wrapper=wrapper,
     )
-    run = _Run(cfg, schedule, point.run_dir, evaluator)
+    run = _Run(cfg, schedule, point.run_dir, evaluator, wrapper)
     run.session = {"started_at": now_iso(), "start_step": point.start, "end_step": point.start, "steps_per_s": None,
                    "git": git_info(), "versions": package_versions()}
     n_envs = int(point.old["n_envs"]) if point.old is not None else int(cfg.n_envs or recipe.n_envs or cpu_count())
@@ -230,6 +241,7 @@ def _begin_session(
         max_episode_steps=evaluator.max_episode_steps,
         eval_split=evaluator.split, evaluation=evaluator.protocol, schedule=schedule, recipe=recipe, n_envs=n_envs,
         device=device, point=point, session=run.session,
+        reward_wrapper=wrapper.to_dict() if wrapper is not None else None,
     )
     run.write_manifest()
     return run
@@ -250,7 +262,7 @@ def build_vec_env_stack(
     venv = make_vec_env(env_id, {**env_kwargs, "reward": schedule.mode_at(point.start)},
                         int(run.manifest["n_envs"]), vec_env=str(cfg.vec_env), workers=recipe.vec_env_workers(),
                         in_process=bool(recipe.vec_env["in_process"]),
-                        start_method=cfg.start_method)
+                        start_method=cfg.start_method, wrapper=run.wrapper)
     try:
         if schedule.intrinsic == "rnd":
             run.rnd = RNDRewardWrapper(venv, seed=cfg.seed, **dict(recipe.rnd))
@@ -272,7 +284,7 @@ def build_vec_env_stack(
 
 def _build_model(run: _Run, venv: VecEnv, recipe: Recipe, ckpt: Checkpoint | None, device: str) -> Any:
     cfg = run.cfg
-    algo = recipe.algo_class()  # RecurrentPPO, or SequencePPO when the recipe sets minibatch
+    algo = recipe.algo_class()  # RecurrentPPO, SequencePPO when the recipe sets minibatch, or PPO
     if ckpt is None:
         model = algo(
             recipe.policy, venv, seed=cfg.seed, device=device, verbose=0,
@@ -388,14 +400,22 @@ def train(config: TrainConfig, *, callbacks: Sequence[BaseCallback] = ()) -> Tra
     """
     cfg = config
     _validate(cfg)
+    if cfg.potential is not None:  # first: a bad --potential is refused before anything is built
+        RewardWrapperSpec(cfg.potential, 0.99, cfg.success).check()
+    elif cfg.success is not None:
+        raise ValueError("--success needs --potential (it is part of the RewardSchedule wrapper)")
     env_id = check_env_id(cfg.env_id) or cfg.env_id  # the registered id; cfg.env_id may be "module:Id"
-    recipe = load_recipe(cfg.recipe, env_id)
+    recipe = load_recipe(cfg.recipe, env_id, observation_space=_spec_less_observation_space(env_id, cfg.env_kwargs))
     if cfg.vec_env is None:  # resolved once: the manifest records the kind the run used
         cfg = dataclasses.replace(cfg, vec_env=recipe.vec_env["kind"])
-    schedule = schedule_for_env(cfg.schedule, env_id, cfg.steps)
+    wrapper = None if cfg.potential is None else RewardWrapperSpec(cfg.potential, recipe.gamma, cfg.success)
+    schedule = schedule_for_env(cfg.schedule, env_id, cfg.steps, wrapped=wrapper is not None)
     run_dir = Path(cfg.out) if cfg.out is not None else default_run_dir(cfg.env_id, cfg.schedule, cfg.seed)
-    env_kwargs = learner_env_kwargs(env_id, recipe.gamma, recipe.env_kwargs, cfg.env_kwargs)
-    check_env_builds(env_id, {**env_kwargs, "reward": schedule.stages[0]})
+    # Under the wrapper the shaping's gamma is the wrapper's (recipe.gamma), never an env kwarg.
+    env_kwargs = (learner_env_kwargs(env_id, recipe.gamma, recipe.env_kwargs, cfg.env_kwargs) if wrapper is None
+                  else {**recipe.env_kwargs, **cfg.env_kwargs})
+    check_env_builds(env_id, {**env_kwargs, "reward": schedule.stages[0]}, wrapper=wrapper,
+                     modes=schedule.stages[1:])
     recipe.learner_kwargs(cfg.n_envs or recipe.n_envs or cpu_count())  # a minibatch.count that can't fit fails now
 
     with run_dir_lock(run_dir):  # one writer per RUN_DIR, from the first read of it to the last write
@@ -404,24 +424,68 @@ def train(config: TrainConfig, *, callbacks: Sequence[BaseCallback] = ()) -> Tra
             return _already_complete(point)
         torch.set_num_threads(cfg.torch_threads or int(recipe.torch_threads()["rollout_threads"]))
         device = _device(cfg.device)
-        run = _begin_session(cfg, env_id, env_kwargs, recipe, schedule, point, device)
+        run = _begin_session(cfg, env_id, env_kwargs, recipe, schedule, point, device, wrapper)
         return _run_session(run, env_id, env_kwargs, recipe, point, device, callbacks)
 
 
-def check_env_builds(env_id: str, kwargs: dict[str, Any]) -> None:
+def _one_line(exc: BaseException) -> str:
+    text = str(exc).strip()
+    return f"{type(exc).__name__}: {text.splitlines()[0] if text else ''}"
+
+
+def _spec_less_observation_space(env_id: str, env_kwargs: dict[str, Any]) -> Any:
+    """The observation space of an env without a tolman spec (for the recipe's ``vector`` section), or None: a
+    tolman env (its family picks its section) or one that does not build (:func:`check_env_builds` says why)."""
+    from tolman.registry import get_spec
+
+    if get_spec(env_id) is not None:
+        return None
+    try:
+        env = gym.make(env_id, **{k: v for k, v in env_kwargs.items() if k != "reward"})
+    except Exception:  # reported by check_env_builds with the final kwargs
+        return None
+    try:
+        return env.observation_space
+    finally:
+        env.close()
+
+
+def check_env_builds(env_id: str, kwargs: dict[str, Any], *, wrapper: RewardWrapperSpec | None = None,
+                     modes: Sequence[str] = ()) -> None:
     """Build one env with the final ``kwargs`` in this process and close it, before any file or worker exists.
 
     A kwarg the env rejects would otherwise surface as a ``ConnectionResetError`` from the workers, its real
-    error buried in their interleaved tracebacks, with a manifest already written.
+    error buried in their interleaved tracebacks, with a manifest already written. With ``wrapper``
+    (``--potential``) the env is built inside :class:`tolman.wrappers.RewardSchedule` and reset once, so Φ is
+    called; every later stage's mode in ``modes`` is passed to ``set_reward`` (a mode the env does not take, such as
+    FourObjects' ``goal`` on a maze, fails here, not at the switch).
 
-    :raises ValueError: the env's own error (e.g. gym.make's ``TypeError`` for an unknown kwarg), on one line.
+    :raises ValueError: the env's own error (e.g. gym.make's ``TypeError`` for an unknown kwarg), or the
+        potential's at the first reset (naming ``--potential``), or a mode ``set_reward`` rejects, on one line.
     """
     try:
-        env = gym.make(env_id, **kwargs)
+        env = build_env(env_id, kwargs, wrapper)
     except Exception as exc:  # whatever the constructor raises is the answer to "do these kwargs work"
-        reason = str(exc).strip().splitlines()[0] if str(exc).strip() else ""
-        raise ValueError(f"{env_id} cannot be built with these env kwargs: {type(exc).__name__}: {reason}") from None
-    env.close()
+        raise ValueError(f"{env_id} cannot be built with these env kwargs: {_one_line(exc)}") from None
+    try:
+        if wrapper is not None:
+            try:
+                env.reset(seed=0)
+            except Exception as exc:  # the potential's own error, or its non-float return
+                raise ValueError(f"--potential {wrapper.potential} fails at the first reset of {env_id}: "
+                                 f"{_one_line(exc)}") from None
+        for mode in dict.fromkeys(modes):
+            try:
+                set_reward = env.get_wrapper_attr("set_reward")
+            except AttributeError:
+                raise ValueError(f"{env_id} has no set_reward, so it cannot switch reward modes; train it with "
+                                 "--potential MODULE:FN (tolman.wrappers.RewardSchedule)") from None
+            try:
+                set_reward(mode)
+            except ValueError as exc:
+                raise ValueError(f"{env_id} does not take the schedule's stage {mode!r}: {exc}") from None
+    finally:
+        env.close()
 
 
 def _already_complete(point: ResumePoint) -> TrainResult:
