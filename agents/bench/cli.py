@@ -125,7 +125,10 @@ def _run_vec_env_bench(args: argparse.Namespace) -> int:
             row.vs_dummy = round(base / row.ms_per_step, 3) if base else None
             print(f"  round {round_index} {label:>16}: {row.ms_per_step:.3f} ms per step of {n_envs} envs", flush=True)
             rows.append(row)
-    forwards = [measure_forward(args.env, args.recipe, n, repeats=300) for n in (n_envs, max(1, n_envs // 2))]
+    # Alternating, median of 3: the two sizes see the same drifts of the machine.
+    sizes = (n_envs, max(1, n_envs // 2))
+    runs = [measure_forward(args.env, args.recipe, n, repeats=300) for _ in range(3) for n in sizes]
+    forwards = [sorted((r for r in runs if r.n_envs == n), key=lambda r: r.ms_per_forward)[1] for n in sizes]
     atomic_write_csv(args.csv, [asdict(r) for r in rows])
     _print_table(rows)
     print(f"\npolicy forward of {args.recipe} (1 thread): "
