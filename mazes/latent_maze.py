@@ -74,6 +74,9 @@ class LatentMazeEnv(ClassicMazeEnv):
     * v0: initial release.
     """
 
+    #: Blodgett's errors per trial, logged per training episode (``diagnostics/blind_alley_entries``).
+    episode_metrics = ("blind_alley_entries",)
+
     def __init__(
         self,
         *,

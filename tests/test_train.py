@@ -634,3 +634,28 @@ def test_training_diagnostics_count_goal_arrivals_and_shaped_steps() -> None:
     step(resumed, [lost, won], [True, True])
     resumed._on_rollout_end()
     assert logger.name_to_value["diagnostics/goal_arrivals"] == 3 and resumed.state() == {"goal_arrivals": [2, 1]}
+
+
+def test_training_diagnostics_log_the_envs_episode_metrics() -> None:
+    """The mean of an episode_metrics key over the episodes that ended (its value at their last step only)."""
+    from types import SimpleNamespace
+
+    from stable_baselines3.common.logger import Logger
+
+    from tolman.agents.train.callbacks import TrainingDiagnostics
+    from tolman.mazes.latent_maze import LatentMazeEnv
+
+    assert LatentMazeEnv.episode_metrics == ("blind_alley_entries",)
+    logger = Logger(folder=None, output_formats=[])
+    cb = TrainingDiagnostics(2, episode_metrics=("blind_alley_entries",))
+    cb.model = SimpleNamespace(logger=logger)
+    for infos, dones in (([{"blind_alley_entries": 9}, {"blind_alley_entries": 1}], [False, True]),
+                         ([{"blind_alley_entries": 4}, {"blind_alley_entries": 0}], [True, False])):
+        cb.locals = {"infos": infos, "dones": np.array(dones)}
+        cb._on_step()
+    # the 9 and the 0 are mid-episode values; the episodes that ended had 1 and 4
+    assert logger.name_to_value["diagnostics/blind_alley_entries"] == pytest.approx(2.5)
+    logger.dump()
+    cb.locals = {"infos": [{}, {"is_success": True}], "dones": np.array([True, True])}  # no metric in info
+    cb._on_step()
+    assert "diagnostics/blind_alley_entries" not in logger.name_to_value

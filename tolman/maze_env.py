@@ -85,6 +85,10 @@ class TolmanEnv(gym.Env):
     timeout_steps: int | None = None
     #: Unshaped reward for reaching the goal, before the living penalty (each maze sets it from its kwargs).
     success_reward: float = 1.0
+    #: ``info`` keys whose value at an episode's last step is a per-episode measure of the task (the latent maze's
+    #: ``blind_alley_entries``): the trainer logs their mean over the training episodes ended since its last log
+    #: line as ``diagnostics/<key>`` in progress.csv.
+    episode_metrics: ClassVar[tuple[str, ...]] = ()
 
     def __new__(cls, *args: Any, **kwargs: Any) -> TolmanEnv:
         # The one record of constructor kwargs, for every subclass: pickling rebuilds the env from them (a Bullet

@@ -66,6 +66,8 @@ METRICS: dict[str, Metric] = {
     "goal_arrivals": Metric("diagnostics/goal_arrivals", None, "training goal arrivals so far", False),
     "shaping_nonzero": Metric("diagnostics/shaping_nonzero", None, "fraction of steps with non-zero shaping", True),
     "explained_variance": Metric("train/explained_variance", None, "explained variance of the critic", False),
+    # The latent maze's errors per trial (its episode_metrics), per training episode.
+    "blind_alley_entries": Metric("diagnostics/blind_alley_entries", None, "blind-alley entries per episode", False),
 }
 
 _SOURCES = ("train", "eval")

@@ -185,14 +185,21 @@ class TrainingDiagnostics(BaseCallback):
       non-zero, averaged over the rollouts since the last dump (0 throughout a sparse stage, and in a dense
       stage while the policy never comes near a goal: Φ is non-zero only close to one).
 
+    * ``diagnostics/<key>`` for each of the env's ``episode_metrics`` (e.g. the latent maze's
+      ``blind_alley_entries``): the mean of ``info[key]`` at the last step of the training episodes that ended
+      since the last dump (absent when none ended).
+
     The critic's explained variance is SB3's own ``train/explained_variance``.
 
     :param n_envs: training envs.
     :param arrivals: per-env arrivals of the earlier sessions (a resumed checkpoint's :meth:`state`).
+    :param episode_metrics: the env's per-episode ``info`` keys (:attr:`tolman.maze_env.TolmanEnv.episode_metrics`).
     """
 
-    def __init__(self, n_envs: int, arrivals: list[int] | None = None) -> None:
+    def __init__(self, n_envs: int, arrivals: list[int] | None = None,
+                 episode_metrics: tuple[str, ...] = ()) -> None:
         super().__init__()
+        self.episode_metrics = tuple(episode_metrics)
         self.arrivals = [int(a) for a in arrivals] if arrivals else [0] * int(n_envs)
         if len(self.arrivals) != n_envs:
             raise ValueError(f"arrivals: {len(self.arrivals)} counts for {n_envs} envs")
@@ -203,6 +210,10 @@ class TrainingDiagnostics(BaseCallback):
         for env, (info, done) in enumerate(zip(self.locals["infos"], self.locals["dones"], strict=True)):
             self._shaped += info.get("shaping", 0.0) != 0.0
             self.arrivals[env] += bool(done and info.get("is_success"))
+            if done:
+                for key in self.episode_metrics:
+                    if key in info:
+                        self.logger.record_mean(f"diagnostics/{key}", float(info[key]))
         self._steps += len(self.locals["infos"])
         return True
 

@@ -80,6 +80,7 @@ from tolman.agents.train.signals import stop_on_signals
 from tolman.agents.train.threads import ThreadSwitch
 from tolman.agents.train.transition_points import schedule_for_env
 from tolman.agents.train.vec_env_guard import EnvWorkerDied, worker_failure
+from tolman.registry import env_constructor
 from tolman.schedules import Schedule
 from tolman.validation import positive_int
 from tolman.wrappers import RewardWrapperSpec
@@ -341,7 +342,8 @@ def _callbacks(run: _Run, recipe: Recipe, point: ResumePoint, extra: Sequence[Ba
         due = not any(int(r["step"]) >= grid for r in run.evaluator.rows)  # the rows eval.csv kept, read once
         hooks.append(EveryStepsCallback(max(eval_every, 1), run.evaluate, at_start=due))
     earlier = (point.ckpt.state.get("diagnostics") or {}).get("goal_arrivals") if point.ckpt else None
-    run.diagnostics_cb = TrainingDiagnostics(int(run.manifest["n_envs"]), earlier)
+    metrics = tuple(getattr(env_constructor(run.manifest["env"]["id"]), "episode_metrics", ()))
+    run.diagnostics_cb = TrainingDiagnostics(int(run.manifest["n_envs"]), earlier, metrics)
     hooks.append(run.diagnostics_cb)
     hooks.append(run.progress_cb)
     hooks.extend(extra)
