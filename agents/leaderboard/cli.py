@@ -38,7 +38,63 @@ def _check_outputs(args: argparse.Namespace, *, from_table: bool) -> Path:
         output_file("--md", args.md, create_parents=True)
     if args.plots:
         output_dir("--plots", args.plots)
+    if args.paired_csv:
+        output_file("--paired-csv", args.paired_csv, create_parents=True)
+    if args.survival_csv:
+        output_file("--survival-csv", args.survival_csv, create_parents=True)
+        output_file("--survival-csv", logrank_path(args.survival_csv), create_parents=True)
+    if args.km_plot:
+        output_file("--km-plot", args.km_plot, create_parents=True)
     return out
+
+
+def logrank_path(survival_csv: Path) -> Path:
+    """The log-rank table beside ``--survival-csv``: ``ttl.csv`` -> ``ttl_logrank.csv``."""
+    return Path(survival_csv).with_name(Path(survival_csv).stem + "_logrank.csv")
+
+
+_Table = tuple[Path, list[dict[str, Any]], tuple[str, ...]]
+
+
+def _stat_args(args: argparse.Namespace) -> tuple[list[tuple[str, str]], list[tuple[str, str]], Any]:
+    """``--contrasts``, ``--primary`` and ``--learned`` parsed, before any work."""
+    from tolman.agents.leaderboard.paired import parse_contrasts
+    from tolman.agents.leaderboard.survival import parse_learned
+
+    return (parse_contrasts(args.contrasts, "--contrasts"), parse_contrasts(args.primary, "--primary"),
+            parse_learned(args.learned))
+
+
+def _contrast_tables(args: argparse.Namespace, parsed: tuple[list[tuple[str, str]], list[tuple[str, str]], Any],
+                     runs: list[dict[str, str]], curves_csv: Path,
+                     reps: int) -> tuple[list[_Table], list[dict[str, Any]]]:
+    """The optional paired and time-to-learn tables (``--paired-csv``, ``--survival-csv``), computed before
+    anything is written: ``([(path, rows, columns), ...], time-to-learn rows for --km-plot)``."""
+    from tolman.agents.leaderboard.paired import PAIRED_COLUMNS, paired_rows
+    from tolman.agents.leaderboard.survival import LOGRANK_COLUMNS, TTL_COLUMNS, logrank_rows, time_to_learn
+    from tolman.agents.leaderboard.tables import is_s2d
+
+    contrasts, primary, learned = parsed
+    tables: list[_Table] = []
+    ttl: list[dict[str, Any]] = []
+    if args.paired_csv:
+        tables.append((args.paired_csv, paired_rows(runs, contrasts, primary, reps=reps, seed=args.seed),
+                       PAIRED_COLUMNS))
+    if args.survival_csv or args.km_plot:
+        if not curves_csv.is_file():
+            raise ValueError(f"--survival-csv/--km-plot: time-to-learn reads the learning curves, and there is no "
+                             f"{curves_csv}; give the RUN_DIRs instead of runs.csv")
+        ttl = time_to_learn(_read_table(curves_csv), learned)
+        if args.km_plot and not ttl:
+            raise ValueError(f"--km-plot: no complete run in {curves_csv} has an evaluation of {learned.metric}")
+        if args.survival_csv:
+            complete = [r for r in runs if r.get("status") == "complete"]
+            s2d = {s: all(is_s2d(r) for r in complete if r["schedule"] == s)
+                   for s in {r["schedule"] for r in complete}}
+            tables.append((args.survival_csv, ttl, TTL_COLUMNS))
+            tables.append((logrank_path(args.survival_csv), logrank_rows(ttl, contrasts, primary, s2d),
+                           LOGRANK_COLUMNS))
+    return tables, ttl
 
 
 def _warn_without_eval(run_rows: list[dict[str, Any]]) -> None:
@@ -67,6 +123,7 @@ def run_leaderboard(args: argparse.Namespace) -> int:
     sources = [Path(s) for s in args.sources]
     tables = [s for s in sources if s.suffix == ".csv"]
     out = _check_outputs(args, from_table=bool(tables))
+    parsed = _stat_args(args)
     reps = DEFAULT_REPS if args.reps is None else args.reps
     if reps < 100:
         raise ValueError(f"--reps must be at least 100 bootstrap replications, got {reps}")
@@ -95,6 +152,8 @@ def run_leaderboard(args: argparse.Namespace) -> int:
         raise ValueError(f"{runs_csv} has no runs")
     board = build_board(runs, pool_budgets=args.pool_budgets, pool_versions=args.pool_versions,
                         pool_trained_steps=args.pool_trained_steps, reps=reps, seed=args.seed)
+    source_curves = staged[curves_csv] if not tables else curves_csv
+    extra_tables, ttl_rows = _contrast_tables(args, parsed, runs, source_curves, reps)
     poi_csv = out.with_name("improvement.csv")
     if not tables:
         for final, temp in staged.items():
@@ -104,6 +163,8 @@ def run_leaderboard(args: argparse.Namespace) -> int:
     atomic_write_csv(poi_csv, board.poi, POI_COLUMNS)
     paper_csv = out.with_name("paper.csv")  # written even when empty, so an older comparison never lingers
     atomic_write_csv(paper_csv, comparison(board.rows), COMPARISON_COLUMNS)
+    for path, rows, columns in extra_tables:
+        atomic_write_csv(path, rows, columns)
     left_out = board.n_runs - board.n_complete
     note = (f"{board.n_runs} runs, {board.n_complete} complete" +
             (f"; {left_out} incomplete runs left out (counted in n_incomplete)" if left_out else "") + ".")
@@ -115,7 +176,11 @@ def run_leaderboard(args: argparse.Namespace) -> int:
     text = markdown(board.rows, board.poi, note, runs=runs)  # runs: the copies section (identical_to, ...)
     print(text)
     written = [runs_csv, curves_csv] if not tables else []
-    written += [out, poi_csv, paper_csv]
+    written += [out, poi_csv, paper_csv, *(path for path, _, _ in extra_tables)]
+    if args.km_plot:
+        from tolman.agents.leaderboard.survival import plot_km
+
+        written.append(plot_km(ttl_rows, args.km_plot))
     if args.md:
         write_text_atomic(args.md, text + "\n")
         written.append(args.md)
@@ -172,5 +237,21 @@ def add_leaderboard_parser(subparsers: Any) -> argparse.ArgumentParser:
                         help="pool runs of one budget that trained different steps (num_timesteps)")
     parser.add_argument("--reps", type=int, help="bootstrap replications (default: 2000)")
     parser.add_argument("--seed", type=int, default=0, help="bootstrap seed (default: 0)")
+    stats = parser.add_argument_group("paired and time-to-learn statistics (docs/statistics.md)")
+    stats.add_argument("--paired-csv", type=Path, metavar="PATH",
+                       help="paired-by-seed contrasts: mean difference with a bootstrap over seeds, paired and "
+                            "unpaired probability of improvement, sign-flip p-value, Holm over --primary")
+    stats.add_argument("--survival-csv", type=Path, metavar="PATH",
+                       help="time-to-learn per run (censored at the budget); the log-rank table goes beside it "
+                            "as PATH's stem + _logrank.csv")
+    stats.add_argument("--km-plot", type=Path, metavar="PATH", help="Kaplan-Meier curves per schedule (PNG)")
+    stats.add_argument("--contrasts", metavar="M:B,...",
+                       help="contrasts to report, METHOD:BASELINE comma-separated, e.g. s2d-c2:dense,s2d-c2:sparse "
+                            "(default: every S2D schedule against every other, as improvement.csv)")
+    stats.add_argument("--primary", metavar="M:B,...",
+                       help="the pre-registered primary contrasts (reported even if not in --contrasts); Holm's "
+                            "correction runs over these")
+    stats.add_argument("--learned", default="success_tight>=0.75", metavar="METRIC>=X",
+                       help="what counts as learned for time-to-learn (default: success_tight>=0.75)")
     parser.set_defaults(func=run_leaderboard)
     return parser

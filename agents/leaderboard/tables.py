@@ -6,7 +6,8 @@
   primary goal group (the held-out goal where there is one, else every episode), the area under its held-out
   success curve, its sharpness when probed, its map-consistent choice rate when ``tolman probe choice`` ran
   (``map_choice_rate`` over ``map_choice_n`` test choices; pooled over seeds as IQM with CIs in leaderboard.csv
-  like every metric) and its wall time (``wall_s``, the sum of its sessions).
+  like every metric), its wall time (``wall_s``, the sum of its sessions) and, last, the exact (Clopper–Pearson)
+  95 % intervals of its final ``success_rate`` and ``success_tight`` over ``n_episodes`` (:data:`CP_COLUMNS`).
 * ``leaderboard.csv``, long format, one row per (env, kwargs, split, recipe, schedule, metric)
   (:data:`BOARD_COLUMNS`): IQM with its 95 % stratified-bootstrap CI, the mean, the complete runs it pools and the
   incomplete runs it left out.
@@ -39,9 +40,13 @@ from tolman.agents.rundir.results import EVAL_METRICS, RunResults, find_run_dirs
 from tolman.registry import variant_kwargs as registry_variant_kwargs
 from tolman.schedules import is_sparse_to_dense
 
-__all__ = ["BOARD_COLUMNS", "CURVE_COLUMNS", "METRICS", "POI_COLUMNS", "RUN_COLUMNS", "Board", "build_board",
-           "cell_key", "code_version", "collect", "is_s2d", "run_row", "schedule_order", "variant_kwargs"]
+__all__ = ["BOARD_COLUMNS", "CP_COLUMNS", "CURVE_COLUMNS", "METRICS", "POI_COLUMNS", "RUN_COLUMNS", "Board",
+           "build_board", "cell_key", "clopper_pearson", "code_version", "collect", "is_s2d", "run_row",
+           "schedule_order", "variant_kwargs"]
 
+#: Exact (Clopper–Pearson) 95 % intervals of a run's final success rates (:func:`clopper_pearson`); appended last,
+#: so every earlier column of runs.csv reads as before.
+CP_COLUMNS = ("success_rate_ci_low", "success_rate_ci_high", "success_tight_ci_low", "success_tight_ci_high")
 #: Metric -> direction: +1 higher is better, -1 lower is better, 0 no direction (no probability of improvement).
 METRICS: dict[str, int] = {"success_rate": 1, "success_tight": 1, "success_auc": 1, "episode_length": -1,
                            "episode_length_median": -1, "return": 1, "sharpness": 0, "map_choice_rate": 1}
@@ -50,7 +55,7 @@ RUN_COLUMNS = ("run", "run_dir", "status", "env", "kwargs", "split", "recipe", "
                "n_episodes",
                "n_unfinished", *METRICS, "map_choice_n", "wall_s", "code_version", "git_sha", "git_dirty",
                "tolman_version",
-               *COPY_COLUMNS)
+               *COPY_COLUMNS, *CP_COLUMNS)
 BOARD_COLUMNS = ("env", "kwargs", "split", "recipe", "schedule", "steps", "n_runs", "n_incomplete", "metric", "iqm",
                  "mean", "ci_low", "ci_high")
 POI_COLUMNS = ("env", "kwargs", "split", "recipe", "steps", "metric", "method", "baseline", "n_method", "n_baseline",
@@ -194,6 +199,29 @@ def _map_choice(run_dir: Path) -> dict[str, Any]:
     return {"map_choice_rate": round(float(np.mean(hits)), 6), "map_choice_n": len(hits)}
 
 
+def clopper_pearson(rate: float | None, n: int | None) -> tuple[float | None, float | None]:
+    """The exact binomial (Clopper–Pearson) 95 % interval of a success rate observed over ``n`` episodes
+    (``scipy.stats.binomtest(k, n).proportion_ci(method="exact")``, ``k = rate · n``); ``(None, None)`` without a
+    rate or episodes, or when ``rate · n`` is not a whole number of successes (a rate not over those episodes)."""
+    if rate is None or not n:
+        return None, None
+    k = rate * n
+    if abs(k - round(k)) > 1e-6 * n or not 0 <= round(k) <= n:
+        return None, None
+    from scipy.stats import binomtest
+
+    ci = binomtest(int(round(k)), int(n)).proportion_ci(confidence_level=0.95, method="exact")
+    return round(float(ci.low), 6), round(float(ci.high), 6)
+
+
+def _cp_columns(results: RunResults) -> dict[str, float | None]:
+    out: dict[str, float | None] = {}
+    for metric in ("success_rate", "success_tight"):
+        out[f"{metric}_ci_low"], out[f"{metric}_ci_high"] = clopper_pearson(results.final.get(metric),
+                                                                            results.n_episodes)
+    return out
+
+
 def run_row(results: RunResults) -> dict[str, Any]:
     """The ``runs.csv`` row of one run (see :data:`RUN_COLUMNS`)."""
     m = results.manifest
@@ -215,7 +243,7 @@ def run_row(results: RunResults) -> dict[str, Any]:
         "success_auc": _auc(results), "sharpness": results.sharpness, **_map_choice(results.run_dir),
         "wall_s": _wall_s(m),
         "code_version": code_version(m), "git_sha": git.get("sha"), "git_dirty": git.get("dirty"),
-        "tolman_version": (m.get("versions") or {}).get("tolman"),
+        "tolman_version": (m.get("versions") or {}).get("tolman"), **_cp_columns(results),
     }
     return row
 
