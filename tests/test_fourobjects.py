@@ -16,7 +16,7 @@ from tolman.registry import get_spec
 IDS = [f"Tolman/FourObjects-Level{level}-v0" for level in (1, 2, 3)]
 
 
-@pytest.mark.parametrize(("env_id", "limit"), zip(IDS, (25, 25, 37), strict=True))
+@pytest.mark.parametrize(("env_id", "limit"), list(zip(IDS, (25, 25, 37), strict=True)))
 def test_time_limits_and_timeout_penalty_are_the_papers(env_id: str, limit: int, make_env) -> None:
     env = make_env(env_id, **SMALL)
     assert env.spec.max_episode_steps == limit and env.unwrapped.timeout_steps == limit
