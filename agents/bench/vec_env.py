@@ -11,6 +11,7 @@ import time
 from dataclasses import dataclass
 from typing import Any
 
+import gymnasium as gym
 import numpy as np
 import torch
 
@@ -86,8 +87,6 @@ def measure_forward(env_id: str, recipe_name: str, n_envs: int, repeats: int, se
 
     recipe = load_recipe(recipe_name, env_id)
     kwargs = learner_env_kwargs(env_id, recipe.gamma, recipe.env_kwargs)
-    import gymnasium as gym
-
     probe = gym.make(env_id, **kwargs)
     obs_space, act_space = probe.observation_space, probe.action_space
     probe.close()
