@@ -20,7 +20,8 @@ code; ``--recipe PATH.yaml`` takes any file of the same shape. A section holds
   :mod:`tolman.agents.learners.sequence_buffer`), ``threads`` (torch threads per phase, ``{rollout: 1, update: auto}``
   by default: updates on 1 thread or all cores, whichever is faster; see :mod:`tolman.agents.train.threads`),
   ``vec_env`` (the training vector env, ``{kind: shared, workers: auto}`` by default; see
-  :func:`tolman.agents.train.envs.make_vec_env`).
+  :func:`tolman.agents.train.envs.make_vec_env`), ``action_prior`` (optional: the untrained policy's action
+  probabilities by action index, e.g. ``[0.7, 0.15, 0.15]``; see :mod:`tolman.agents.learners.action_prior`).
 
 A section is looked up by the env's id, then by its spec's ``family`` (``maze``, ``room``; see
 :class:`tolman.spec.MazeSpec`), then, for an env without a tolman spec whose observation space is a flat ``Box``
@@ -52,7 +53,7 @@ _ALGOS = ("RecurrentPPO", "PPO")
 #: The section for an env without a tolman spec whose observations are a flat (non-image) ``Box``.
 VECTOR_SECTION = "vector"
 _TOLMAN_KEYS = ("algo", "policy", "policy_kwargs", "env_kwargs", "eval", "rnd", "n_envs", "normalize", "minibatch",
-                "threads", "vec_env")
+                "threads", "vec_env", "action_prior")
 #: ``batch_size`` value meaning "the whole rollout" (n_steps x n_envs).
 ROLLOUT_BATCH = "rollout"
 _NORMALIZE_KEYS = {"norm_obs": False, "norm_reward": True, "clip_reward": 10.0}
@@ -100,6 +101,8 @@ class Recipe:
         :meth:`torch_threads`.
     :ivar vec_env: the training vector env ``{"kind": "shared" | "subproc" | "dummy", "workers": n | "auto",
         "in_process": bool}``; see :meth:`vec_env_workers`.
+    :ivar action_prior: the untrained policy's action probabilities (by action index), or None for SB3's uniform
+        start; see :mod:`tolman.agents.learners.action_prior`.
     :ivar source: the YAML file the section came from.
     :ivar section: the section's key in that file (the env id, its family, or ``"*"``).
     """
@@ -118,6 +121,7 @@ class Recipe:
     minibatch: dict[str, Any] | None = None
     threads: dict[str, Any] = field(default_factory=lambda: dict(_THREADS_KEYS))
     vec_env: dict[str, Any] = field(default_factory=lambda: dict(_VEC_ENV_KEYS))
+    action_prior: tuple[float, ...] | None = None
     source: str = ""
     section: str = ""
 
@@ -202,6 +206,7 @@ class Recipe:
             "minibatch": dict(self.minibatch) if self.minibatch is not None else None,
             "threads": dict(self.threads),
             "vec_env": dict(self.vec_env),
+            "action_prior": list(self.action_prior) if self.action_prior is not None else None,
         }
 
 
@@ -368,6 +373,11 @@ def load_recipe(name_or_path: str, env_id: str, observation_space: Any = None) -
     n_envs = section.get("n_envs")
     if n_envs is not None:
         positive_int(f"{where}: n_envs", n_envs)
+    action_prior = section.get("action_prior")
+    if action_prior is not None:
+        from tolman.agents.learners.action_prior import parse_action_prior
+
+        action_prior = parse_action_prior(action_prior, f"{where}: action_prior")
     recipe = Recipe(
         name=name_or_path,
         env_id=env_id,
@@ -384,6 +394,7 @@ def load_recipe(name_or_path: str, env_id: str, observation_space: Any = None) -
         minibatch=minibatch,
         threads=threads,
         vec_env=vec_env,
+        action_prior=action_prior,
         source=str(path),
         section=str(section_name),
     )

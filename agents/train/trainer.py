@@ -56,6 +56,7 @@ from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from stable_baselines3.common.logger import Logger
 from stable_baselines3.common.vec_env import VecEnv, VecNormalize
 
+from tolman.agents.learners.action_prior import apply_action_prior, check_action_prior
 from tolman.agents.learners.rnd import RNDCallback, RNDRewardWrapper
 from tolman.agents.rundir.checkpoints import Checkpoint, save_checkpoint
 from tolman.agents.rundir.files import atomic_write_json
@@ -291,6 +292,8 @@ def _build_model(run: _Run, venv: VecEnv, recipe: Recipe, ckpt: Checkpoint | Non
             recipe.policy, venv, seed=cfg.seed, device=device, verbose=0,
             policy_kwargs=recipe.resolved_policy_kwargs(), **recipe.learner_kwargs(venv.num_envs),
         )
+        if recipe.action_prior is not None:  # a fresh start only: a checkpoint carries its trained head
+            apply_action_prior(model.policy, recipe.action_prior)
     else:
         model = algo.load(ckpt.path, env=venv, device=device)  # keeps minibatch and its order seed
         # The saved _last_obs belongs to the old processes' episodes; None makes learn() reset the new envs
@@ -417,7 +420,7 @@ def train(config: TrainConfig, *, callbacks: Sequence[BaseCallback] = ()) -> Tra
     env_kwargs = (learner_env_kwargs(env_id, recipe.gamma, recipe.env_kwargs, cfg.env_kwargs) if wrapper is None
                   else {**recipe.env_kwargs, **cfg.env_kwargs})
     check_env_builds(env_id, {**env_kwargs, "reward": schedule.stages[0]}, wrapper=wrapper,
-                     modes=schedule.stages[1:])
+                     modes=schedule.stages[1:], action_prior=recipe.action_prior)
     recipe.learner_kwargs(cfg.n_envs or recipe.n_envs or cpu_count())  # a minibatch.count that can't fit fails now
 
     with run_dir_lock(run_dir):  # one writer per RUN_DIR, from the first read of it to the last write
@@ -453,23 +456,27 @@ def _spec_less_observation_space(env_id: str, env_kwargs: dict[str, Any]) -> Any
 
 
 def check_env_builds(env_id: str, kwargs: dict[str, Any], *, wrapper: RewardWrapperSpec | None = None,
-                     modes: Sequence[str] = ()) -> None:
+                     modes: Sequence[str] = (), action_prior: Sequence[float] | None = None) -> None:
     """Build one env with the final ``kwargs`` in this process and close it, before any file or worker exists.
 
     A kwarg the env rejects would otherwise surface as a ``ConnectionResetError`` from the workers, its real
     error buried in their interleaved tracebacks, with a manifest already written. With ``wrapper``
     (``--potential``) the env is built inside :class:`tolman.wrappers.RewardSchedule` and reset once, so Φ is
     called; every later stage's mode in ``modes`` is passed to ``set_reward`` (a mode the env does not take, such as
-    FourObjects' ``goal`` on a maze, fails here, not at the switch).
+    FourObjects' ``goal`` on a maze, fails here, not at the switch). A recipe's ``action_prior`` must fit the
+    env's action space.
 
     :raises ValueError: the env's own error (e.g. gym.make's ``TypeError`` for an unknown kwarg), or the
-        potential's at the first reset (naming ``--potential``), or a mode ``set_reward`` rejects, on one line.
+        potential's at the first reset (naming ``--potential``), or a mode ``set_reward`` rejects, or an
+        ``action_prior`` of the wrong length, on one line.
     """
     try:
         env = build_env(env_id, kwargs, wrapper)
     except Exception as exc:  # whatever the constructor raises is the answer to "do these kwargs work"
         raise ValueError(f"{env_id} cannot be built with these env kwargs: {_one_line(exc)}") from None
     try:
+        if action_prior is not None:
+            check_action_prior(env.action_space, action_prior)
         if wrapper is not None:
             try:
                 env.reset(seed=0)
