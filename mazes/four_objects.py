@@ -13,12 +13,11 @@ from gymnasium import spaces
 
 from tolman.geometry import card_mesh, cylinder_mesh, skull_mesh, sphere_mesh
 from tolman.layout import SPAWN
-from tolman.maze_env import Episode, Placement, TolmanEnv
+from tolman.maze_env import Episode, Placement
 from tolman.potentials import CURRICULUM_MODES, RingPotential, check_reward_mode
-from tolman.tiles import TileSpec
-from tolman.validation import positive_int
 
 from .cross_maze import maze_tiles
+from .object_room import ObjectRoomEnv
 from .two_object_room import DOOM_STEP_METRES, DOOM_TURN_DEGREES, WALL_SETS
 
 #: The four object kinds, in ``goal`` order (the observation's ``goal`` is an index into this).
@@ -53,7 +52,7 @@ class ObjectsPotential:
         return value
 
 
-class FourObjectsEnv(TolmanEnv):
+class FourObjectsEnv(ObjectRoomEnv):
     """Touch the target among four objects in a room, from the middle (the paper's ViZDoom-FourObjects, Levels 1-3).
 
     ## Description
@@ -107,6 +106,8 @@ class FourObjectsEnv(TolmanEnv):
     * v0: initial release.
     """
 
+    COLORS = STYLES
+
     def __init__(
         self,
         *,
@@ -136,17 +137,15 @@ class FourObjectsEnv(TolmanEnv):
         if not bonus_radius > 0:
             raise ValueError(f"bonus_radius must be > 0, got {bonus_radius!r}")
         self.level = int(level)
-        self.target_reward, self.wrong_reward = float(target_reward), float(wrong_reward)
-        self.success_reward = self.target_reward
-        self.timeout_penalty = float(timeout_penalty)
-        self.timeout_steps = positive_int("timeout_steps", TIME_LIMITS[self.level] if timeout_steps is None
-                                          else timeout_steps)
         self.wrong_bonus, self.bonus_radius = float(wrong_bonus), float(bonus_radius)
-        # A low-frequency floor: from the middle it fills half of every view, where a checker aliases at 42 px.
-        self._floor = maze_tiles(texture_seed, ("noise",), ("noise",))["floor"]
         seeds = WALL_SETS["seen"] if self.level != 2 else WALL_SETS["seen"][:1]  # Level 2: one wall texture
-        self._walls = [maze_tiles(seed, WALL_FAMILIES, ("noise",))["wall"]
-                       for seed in seeds]
+        self._init_room(
+            target_reward=target_reward, wrong_reward=wrong_reward, timeout_penalty=timeout_penalty,
+            timeout_steps=TIME_LIMITS[self.level] if timeout_steps is None else timeout_steps,
+            walls=[maze_tiles(seed, WALL_FAMILIES, ("noise",))["wall"] for seed in seeds],
+            # A low-frequency floor: from the middle it fills half of every view, where a checker aliases at 42 px.
+            floor=maze_tiles(texture_seed, ("noise",), ("noise",))["floor"],
+        )
         super().__init__(
             layout=LEVEL_LAYOUTS[self.level] if layout is None else layout, obs_width=obs_width,
             obs_height=obs_height, obs_mode=obs_mode, render_mode=render_mode, renderer=renderer, reward=reward,
@@ -158,9 +157,6 @@ class FourObjectsEnv(TolmanEnv):
         if not len(spawns):
             raise ValueError(f"layout {self.layout.name!r} has no S cells (their centroid is the spawn point)")
         self._spawn = (float(spawns[:, 0].mean()), float(spawns[:, 1].mean()))
-        w, h = self.layout.extent
-        self._center = (w / 2, h / 2)
-        self._object_radius = 0.25
 
     # ----------------------------------------------------------- rewards: three stages
     @staticmethod
@@ -185,10 +181,6 @@ class FourObjectsEnv(TolmanEnv):
 
     def _wrap_obs(self, image: np.ndarray) -> Any:
         return {"image": image, "goal": np.int64(self._episode.goal_index if self._episode else 0)}
-
-    def _tile_variants(self) -> list[dict[str, TileSpec]]:
-        return [{"wall": wall, "floor": self._floor, "white": ("decor", "white"),
-                 "skull_face": ("decor", "skull_face")} for wall in self._walls]
 
     def _build_bodies(self) -> None:
         atlas, tex = self.atlases[0], self.textures[0]
@@ -228,30 +220,7 @@ class FourObjectsEnv(TolmanEnv):
         return Episode(
             x=x, y=y, yaw=yaw, goal_index=target, goal_xy=(gx, gy), placements=placements,
             variant=int(rng.integers(len(self._walls))),
-            extra={"objects": [where[k] for k in range(len(OBJECTS))], "styles": styles,
+            extra={"objects": [where[k] for k in range(len(OBJECTS))], "colors": styles,
                    "wrong_offsets": tuple((where[k][0] - gx, where[k][1] - gy) for k in range(len(OBJECTS))
                                           if k != target)},
         )
-
-    def _task(self, x: float, y: float) -> tuple[float, bool, bool]:
-        ep = self._episode
-        assert ep is not None
-        reach = self.motion.radius + self._object_radius
-        for kind, (ox, oy) in enumerate(ep.extra["objects"]):
-            if (x - ox) ** 2 + (y - oy) ** 2 < reach * reach:
-                hit = kind == ep.goal_index
-                return (self.success_reward if hit else self.wrong_reward) - self.living_penalty, True, hit
-        return -self.living_penalty, False, False
-
-    def _timeout_penalty(self) -> float:
-        return self.timeout_penalty
-
-    def _goal_radius(self) -> tuple[float, int] | None:
-        return self.motion.radius + self._object_radius, 2
-
-    def _markers(self) -> list[tuple[float, float, tuple[int, int, int]]]:
-        if self._episode is None:
-            return []
-        rgb = {k: tuple(int(255 * c) for c in v[:3]) for k, v in STYLES.items()}
-        return [(x, y, rgb[s]) for (x, y), s in zip(self._episode.extra["objects"], self._episode.extra["styles"],
-                                                    strict=True)]

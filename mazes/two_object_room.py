@@ -10,13 +10,12 @@ from gymnasium import spaces
 
 from tolman.geometry import card_mesh, skull_mesh
 from tolman.layout import SPAWN
-from tolman.maze_env import Episode, Placement, TolmanEnv
+from tolman.maze_env import Episode, Placement
 from tolman.potentials import RingPotential
 from tolman.textures import TEST_TEXTURE_SEEDS, TRAIN_TEXTURE_SEEDS
-from tolman.tiles import TileSpec
-from tolman.validation import positive_int
 
 from .cross_maze import maze_tiles
+from .object_room import ObjectRoomEnv
 
 #: Wall texture seeds of each wall set: fixed, disjoint, drawn from the train and test texture pools.
 WALL_SETS: dict[str, tuple[int, int, int]] = {
@@ -32,7 +31,7 @@ DOOM_TURN_DEGREES = 4 * 640 / 65536 * 360
 DOOM_STEP_METRES = 4 * 8.33 / 100
 
 
-class TwoObjectRoomEnv(TolmanEnv):
+class TwoObjectRoomEnv(ObjectRoomEnv):
     """Touch the target of two objects in a square room (the paper's ViZDoom Seen/Unseen task).
 
     ## Description
@@ -82,6 +81,8 @@ class TwoObjectRoomEnv(TolmanEnv):
     * v0: initial release.
     """
 
+    COLORS = COLORS
+
     def __init__(
         self,
         *,
@@ -106,13 +107,13 @@ class TwoObjectRoomEnv(TolmanEnv):
         if wall_set not in WALL_SETS:
             raise ValueError(f"wall_set must be one of {tuple(WALL_SETS)}, got {wall_set!r}")
         self.wall_set = wall_set
-        self.target_reward, self.wrong_reward = float(target_reward), float(wrong_reward)
-        self.success_reward = self.target_reward
-        self.timeout_penalty = float(timeout_penalty)
-        self.timeout_steps = positive_int("timeout_steps", timeout_steps)
-        self._floor = maze_tiles(texture_seed, ("noise",), ("tiles", "noise", "checker"))["floor"]
-        self._walls = [maze_tiles(seed, ("bricks", "noise", "wood", "tiles", "stripes"), ("noise",))["wall"]
-                       for seed in WALL_SETS[wall_set]]
+        self._init_room(
+            target_reward=target_reward, wrong_reward=wrong_reward, timeout_penalty=timeout_penalty,
+            timeout_steps=timeout_steps,
+            walls=[maze_tiles(seed, ("bricks", "noise", "wood", "tiles", "stripes"), ("noise",))["wall"]
+                   for seed in WALL_SETS[wall_set]],
+            floor=maze_tiles(texture_seed, ("noise",), ("tiles", "noise", "checker"))["floor"],
+        )
         super().__init__(
             layout=layout, obs_width=obs_width, obs_height=obs_height, obs_mode=obs_mode, render_mode=render_mode,
             renderer=renderer, reward=reward, shaping_gamma=shaping_gamma,
@@ -121,9 +122,6 @@ class TwoObjectRoomEnv(TolmanEnv):
             eye_height=0.41, wall_height=1.28, fov_degrees=90.0, max_depth=10.0,
         )
         self.corners = self.layout.cells(SPAWN)
-        w, h = self.layout.extent
-        self._center = (w / 2, h / 2)
-        self._object_radius = 0.25
 
     def _make_observation_space(self) -> spaces.Space:
         return spaces.Dict({"image": self.image_space, "goal": spaces.Discrete(2)})
@@ -131,10 +129,6 @@ class TwoObjectRoomEnv(TolmanEnv):
     def _wrap_obs(self, image: np.ndarray) -> Any:
         target = self._episode.extra["target"] if self._episode else 0
         return {"image": image, "goal": np.int64(target)}
-
-    def _tile_variants(self) -> list[dict[str, TileSpec]]:
-        return [{"wall": wall, "floor": self._floor, "white": ("decor", "white"),
-                 "skull_face": ("decor", "skull_face")} for wall in self._walls]
 
     def _build_bodies(self) -> None:
         atlas, tex = self.atlases[0], self.textures[0]
@@ -168,26 +162,3 @@ class TwoObjectRoomEnv(TolmanEnv):
             placements=placements, variant=int(rng.integers(len(self._walls))),
             extra={"target": target, "objects": [(float(x), float(y)) for x, y in pts], "colors": colors},
         )
-
-    def _task(self, x: float, y: float) -> tuple[float, bool, bool]:
-        ep = self._episode
-        assert ep is not None
-        reach = self.motion.radius + self._object_radius
-        for i, (ox, oy) in enumerate(ep.extra["objects"]):
-            if (x - ox) ** 2 + (y - oy) ** 2 < reach * reach:
-                hit = i == ep.extra["target"]
-                return (self.success_reward if hit else self.wrong_reward) - self.living_penalty, True, hit
-        return -self.living_penalty, False, False
-
-    def _timeout_penalty(self) -> float:
-        return self.timeout_penalty
-
-    def _goal_radius(self) -> tuple[float, int] | None:
-        return self.motion.radius + self._object_radius, 2
-
-    def _markers(self) -> list[tuple[float, float, tuple[int, int, int]]]:
-        if self._episode is None:
-            return []
-        rgb = {k: tuple(int(255 * c) for c in v[:3]) for k, v in COLORS.items()}
-        return [(x, y, rgb[c]) for (x, y), c in zip(self._episode.extra["objects"], self._episode.extra["colors"],
-                                                      strict=True)]
