@@ -14,6 +14,7 @@ from typing import Any
 
 import gymnasium as gym
 
+from tolman.references import import_reference
 from tolman.spec import EvalSplit, MazeSpec, TransitionBudget
 
 __all__ = ["BUILTIN_SPECS", "check_ids", "default_env_kwargs", "env_accepts", "env_constructor", "env_ids", "get_spec",
@@ -178,8 +179,7 @@ def env_constructor(env_id: str) -> Any:
         raise ValueError(f"env {env_id!r} is not registered with Gymnasium")
     entry = gym.spec(bare).entry_point
     if isinstance(entry, str):
-        module, _, attr = entry.partition(":")
-        entry = getattr(importlib.import_module(module), attr)
+        entry = import_reference(entry, f"entry point of {bare!r}")
     return entry
 
 

@@ -23,7 +23,6 @@ Ready-made ones for the paper's testbeds are in :mod:`tolman.testbeds`.
 
 from __future__ import annotations
 
-import importlib
 import inspect
 import math
 import numbers
@@ -34,6 +33,7 @@ from typing import Any, SupportsFloat
 import gymnasium as gym
 
 from tolman.potentials import REWARD_FREE, check_reward_mode, shaping
+from tolman.references import import_reference
 
 __all__ = ["PotentialFn", "RewardSchedule", "RewardWrapperSpec", "SuccessFn", "load_callable", "load_potential",
            "load_success"]
@@ -43,22 +43,15 @@ SuccessFn = Callable[[Any, float, bool, bool, dict[str, Any]], bool]
 
 
 def load_callable(name: str, spec: str, n_args: int) -> Callable[..., Any]:
-    """The function ``spec`` (``"package.module:function"``) names, checked to take ``n_args`` positional args.
+    """The function ``spec`` (``"package.module:function"`` or ``"path/to/file.py:function"``) names, checked to
+    take ``n_args`` positional args.
 
     :param name: the argument's name for messages (``potential``, ``--potential``...).
     :raises ValueError: a malformed spec, a module that does not import, a missing attribute, something that is
         not callable or whose signature cannot take ``n_args`` positional arguments; the message names ``name``.
     """
-    if not isinstance(spec, str) or spec.count(":") != 1 or not all(spec.partition(":")[::2]):
-        raise ValueError(f"{name} must look like 'package.module:function', got {spec!r}")
-    module_name, _, attr = spec.partition(":")
-    try:
-        module = importlib.import_module(module_name)
-    except ImportError as exc:
-        raise ValueError(f"{name} {spec!r}: cannot import module {module_name!r} ({exc})") from None
-    fn = getattr(module, attr, None)
-    if fn is None:
-        raise ValueError(f"{name} {spec!r}: module {module_name!r} has no attribute {attr!r}")
+    fn = import_reference(spec, name, example="package.module:function")
+    attr = spec.rpartition(":")[2]
     if not callable(fn):
         raise ValueError(f"{name} {spec!r}: {attr!r} is not callable")
     try:

@@ -32,12 +32,8 @@ exception inside ``act``) is a one-line ``ValueError`` that names ``--policy``.
 from __future__ import annotations
 
 import copy
-import importlib
-import importlib.util
 import inspect
 import json
-import re
-import sys
 import zipfile
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -46,6 +42,8 @@ from typing import Any, Protocol
 
 import numpy as np
 from gymnasium import spaces
+
+from tolman.references import import_reference, one_line
 
 __all__ = ["LaneActor", "Policy", "PolicySource", "RandomPolicy", "load_policy", "load_sb3_model"]
 
@@ -56,11 +54,6 @@ class Policy(Protocol):
     def reset(self, seed: int) -> None: ...
 
     def act(self, obs: Any, info: dict[str, Any]) -> Any: ...
-
-
-def _one_line(exc: BaseException) -> str:
-    text = " ".join(str(exc).split())
-    return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
 
 
 def _fail(spec: str, what: str) -> ValueError:
@@ -125,11 +118,11 @@ class LaneActor:
                 try:
                     policy.reset(seed)
                 except Exception as exc:
-                    raise _fail(self.spec, f"reset({seed}) raised {_one_line(exc)}") from exc
+                    raise _fail(self.spec, f"reset({seed}) raised {one_line(exc)}") from exc
             try:
                 action = policy.act(_lane(obs, i), dict(infos[i]))
             except Exception as exc:
-                raise _fail(self.spec, f"act() raised {_one_line(exc)}") from exc
+                raise _fail(self.spec, f"act() raised {one_line(exc)}") from exc
             if not _valid_action(self.action_space, action):
                 raise _fail(self.spec, f"act() returned {action!r} ({type(action).__name__}), not an action of "
                                        f"{self.action_space}")
@@ -168,7 +161,7 @@ class PolicySource:
             try:
                 policy = self.factory(observation_space, action_space) if self._takes_spaces else self.factory()
             except Exception as exc:
-                raise _fail(self.spec, f"building the policy raised {_one_line(exc)}") from exc
+                raise _fail(self.spec, f"building the policy raised {one_line(exc)}") from exc
             for method in ("reset", "act"):
                 if not callable(getattr(policy, method, None)):
                     raise _fail(self.spec, f"{type(policy).__name__} has no {method}() method (a policy needs "
@@ -196,34 +189,7 @@ def _import_target(spec: str) -> Any:
     module_name, _, attr = spec.rpartition(":")
     if not module_name or not attr:
         raise _fail(spec, "expected random, a model .zip, or module:callable (a file is path/to/file.py:callable)")
-    if module_name.endswith(".py"):
-        path = Path(module_name)
-        if not path.is_file():
-            raise _fail(spec, f"no such file {module_name}")
-        name = f"tolman_policy_{re.sub(r'[^0-9a-zA-Z_]', '_', path.stem)}"
-        loader_spec = importlib.util.spec_from_file_location(name, path)
-        if loader_spec is None or loader_spec.loader is None:
-            raise _fail(spec, f"cannot import {module_name}")
-        module = importlib.util.module_from_spec(loader_spec)
-        sys.modules[name] = module  # dataclasses and pickling look their module up here
-        try:
-            loader_spec.loader.exec_module(module)
-        except Exception as exc:
-            sys.modules.pop(name, None)
-            raise _fail(spec, f"importing {module_name} raised {_one_line(exc)}") from exc
-    else:
-        try:
-            module = importlib.import_module(module_name)
-        except ModuleNotFoundError as exc:
-            raise _fail(spec, f"cannot import module {module_name!r} ({exc}; a file is written "
-                              "path/to/file.py:callable)") from exc
-        except Exception as exc:
-            raise _fail(spec, f"importing {module_name} raised {_one_line(exc)}") from exc
-    target: Any = module
-    for part in attr.split("."):
-        if not hasattr(target, part):
-            raise _fail(spec, f"{module_name} has no attribute {attr!r}")
-        target = getattr(target, part)
+    target = import_reference(spec, "--policy", example="package.module:callable")
     if not callable(target):
         raise _fail(spec, f"{attr} is a {type(target).__name__}, not a class or function that builds a policy")
     return target
@@ -274,7 +240,7 @@ def load_sb3_model(path: Path, spec: str) -> Any:
     except ValueError:
         raise
     except Exception as exc:
-        raise _fail(spec, f"{path} is not a loadable stable-baselines3 model ({_one_line(exc)})") from exc
+        raise _fail(spec, f"{path} is not a loadable stable-baselines3 model ({one_line(exc)})") from exc
 
 
 def load_policy(spec: str, *, label: str | None = None) -> PolicySource:
@@ -298,7 +264,7 @@ def load_policy(spec: str, *, label: str | None = None) -> PolicySource:
         try:
             recurrent = _is_recurrent(path)
         except Exception as exc:
-            raise _fail(spec, f"{path} is not a stable-baselines3 model zip ({_one_line(exc)})") from exc
+            raise _fail(spec, f"{path} is not a stable-baselines3 model zip ({one_line(exc)})") from exc
         algo = "RecurrentPPO" if recurrent else "PPO"
         return PolicySource(spec, "sb3", label or algo, f"sb3: {algo} model {spec}", algo=algo)
     factory = _import_target(spec)

@@ -34,7 +34,6 @@ between sections. The section used is recorded (``Recipe.section``, and so in ev
 from __future__ import annotations
 
 import copy
-import importlib
 import inspect
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -42,6 +41,7 @@ from typing import Any
 
 import yaml
 
+from tolman.references import import_reference
 from tolman.validation import positive_int
 
 __all__ = ["BUILTIN_RECIPES", "ROLLOUT_BATCH", "VECTOR_SECTION", "Recipe", "is_vector_space", "load_recipe",
@@ -223,13 +223,7 @@ def recipe_path(name_or_path: str) -> Path:
 
 
 def _import_object(spec: str) -> Any:
-    module, _, attr = spec.partition(":")
-    if not module or not attr:
-        raise ValueError(f"class reference {spec!r} must look like 'package.module:Name'")
-    try:
-        return getattr(importlib.import_module(module), attr)
-    except (ImportError, AttributeError) as exc:
-        raise ValueError(f"cannot import {spec!r}: {exc}") from None
+    return import_reference(spec, "class reference", example="package.module:Name")
 
 
 def _resolve_classes(kwargs: dict[str, Any]) -> dict[str, Any]:
