@@ -38,13 +38,14 @@ import numpy as np
 
 from tolman.agents.rundir.files import atomic_write_csv
 from tolman.mazes.classic import ChoiceTask
+from tolman.probes.defaults import CHOICE_CSV
 from tolman.probes.heatmap import arm_axes, first_arm
 from tolman.validation import positive_int
 
 __all__ = ["COLUMNS", "CSV", "SUMMARY_COLUMNS", "ChoiceEpisode", "binomial_ci", "choice_conditions", "play_condition",
            "probe", "summarize"]
 
-CSV = "choice.csv"
+CSV = CHOICE_CSV
 SUMMARY_CSV = "choice_summary.csv"
 COLUMNS = ("step", "condition", "episode", "goal", "choice", "first_option", "armed", "map_choice",
            "response_choice", "map_consistent", "response_consistent", "steps", "success")
@@ -255,6 +256,16 @@ def probe(run: Any, steps: Sequence[int], *, episodes: int = 20, seed: int = 0, 
         for env in envs.values():
             env.close()
     return rows, summary
+
+
+def probe_rows(run: Any, checkpoints: str = "last", *, progress: bool = True) -> list[dict[str, Any]]:
+    """``tolman probe choice RUN_DIR --checkpoints CHECKPOINTS`` with its defaults (what ``tolman sweep``'s
+    ``probes: [choice]`` runs after each trial): the ``choice.csv`` rows, written with the summary and the plot."""
+    from tolman.probes.loader import as_run
+
+    run = as_run(run)
+    rows, _ = probe(run, run.select(checkpoints), progress=progress)
+    return rows
 
 
 def option_anchors(env: gym.Env, labeller: Labeller) -> dict[str, tuple[float, float]]:

@@ -175,6 +175,24 @@ def test_probe_writes_rows_summary_and_figure(tmp_path: Path, monkeypatch: pytes
     assert (tmp_path / "probes" / "choice.png").stat().st_size > 1000
 
 
+def test_a_sweep_runs_the_choice_probe_on_the_last_checkpoint(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    from tolman.agents.sweep.probes import run_probes
+    from tolman.probes import loader
+
+    class SelectingRun(FakeRun):
+        def select(self, checkpoints: str) -> list[int]:
+            assert checkpoints == "last"
+            return [100]
+
+    monkeypatch.setattr(loader, "as_run", lambda run: SelectingRun(tmp_path))
+    monkeypatch.setattr(choice_probe, "_actor", lambda agent, env, seed: ScriptedActor(env, ["1", "h", "2"]))
+    run_probes(tmp_path, ["choice"])  # probe defaults: 20 episodes per condition
+    with open(tmp_path / "probes" / "choice.csv", newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    assert len(rows) == 40 and {r["step"] for r in rows} == {"100"}
+    assert {r["choice"] for r in rows if r["condition"] == "block=A"} == {"2"}
+
+
 def test_probe_refuses_an_env_without_a_choice() -> None:
     env = gym.make("Tolman/LatentMaze-v0", **SMALL)
     try:

@@ -319,11 +319,14 @@ def test_save_figure_writes_what_savefig_writes_and_closes_the_figure(tmp_path: 
 def test_sweep_probes_are_the_probe_modules_functions_and_csvs(tmp_path: Path) -> None:
     import importlib
 
-    from tolman.agents.sweep.probes import SWEEP_PROBES, run_probes
+    from tolman.agents.sweep.probes import _PROBES, SWEEP_PROBES, run_probes
+    from tolman.references import import_reference
 
+    assert set(SWEEP_PROBES) == {"sharpness", "rnn-distance", "actions", "map-decoding", "choice"}
     for name, csv in SWEEP_PROBES.items():
         module = importlib.import_module(f"tolman.probes.{name.replace('-', '_')}")
-        assert module.CSV == csv and callable(module.probe)
+        function = import_reference(_PROBES[name][0], "probe")
+        assert module.CSV == csv and callable(function) and function.__module__ == module.__name__
     with pytest.raises(RuntimeError, match=r"^probe actions failed on .*: ValueError: RUN_DIR .* has no manifest"):
         run_probes(tmp_path, ["actions"])
 

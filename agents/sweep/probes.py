@@ -14,25 +14,26 @@ Only probes whose result is one CSV with a ``step`` column can be checked that w
 
 from __future__ import annotations
 
-import importlib
 from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 from tolman.agents.rundir.files import read_csv
 from tolman.agents.rundir.results import to_float
-from tolman.probes.defaults import ACTIONS_CSV, MAP_DECODING_CSV, RNN_DISTANCE_CSV, SHARPNESS_CSV
+from tolman.probes.defaults import ACTIONS_CSV, CHOICE_CSV, MAP_DECODING_CSV, RNN_DISTANCE_CSV, SHARPNESS_CSV
+from tolman.references import import_reference
 
 __all__ = ["SWEEP_PROBES", "missing_probes", "parse_probes", "run_probes"]
 
-#: ``tolman probe`` name -> the module whose ``probe(run_dir, checkpoints)`` runs it, and the CSV that writes into
-#: ``RUN_DIR/probes/`` (the module's ``CSV``; the names live in :mod:`tolman.probes.defaults`, so planning a sweep
-#: imports no torch).
+#: ``tolman probe`` name -> the function ``fn(run_dir, checkpoints, progress=...)`` that runs it (a
+#: :mod:`tolman.references` ``module:attr``), and the CSV it writes into ``RUN_DIR/probes/`` (the module's ``CSV``;
+#: the names live in :mod:`tolman.probes.defaults`, so planning a sweep imports no torch).
 _PROBES: dict[str, tuple[str, str]] = {
-    "sharpness": ("tolman.probes.sharpness", SHARPNESS_CSV),
-    "rnn-distance": ("tolman.probes.rnn_distance", RNN_DISTANCE_CSV),
-    "actions": ("tolman.probes.actions", ACTIONS_CSV),
-    "map-decoding": ("tolman.probes.map_decoding", MAP_DECODING_CSV),
+    "sharpness": ("tolman.probes.sharpness:probe", SHARPNESS_CSV),
+    "rnn-distance": ("tolman.probes.rnn_distance:probe", RNN_DISTANCE_CSV),
+    "actions": ("tolman.probes.actions:probe", ACTIONS_CSV),
+    "map-decoding": ("tolman.probes.map_decoding:probe", MAP_DECODING_CSV),
+    "choice": ("tolman.probes.choice:probe_rows", CHOICE_CSV),  # Detour, Shortcut, CrossMaze: the first choice
 }
 #: ``tolman probe`` name -> the CSV it writes into ``RUN_DIR/probes/``.
 SWEEP_PROBES: dict[str, str] = {name: csv for name, (_, csv) in _PROBES.items()}
@@ -83,9 +84,9 @@ def run_probes(run_dir: Path, probes: Sequence[str]) -> None:
 
     torch.set_num_threads(1)  # what ``tolman probe`` sets by default (--torch-threads 1), as it always did here
     for name in probes:
-        module, csv = _PROBES[name]
+        function, csv = _PROBES[name]
         try:
-            rows = importlib.import_module(module).probe(run_dir, "last", progress=False)
+            rows = import_reference(function, "sweep probe")(run_dir, "last", progress=False)
         except Exception as exc:  # any failure fails the trial, and the next sweep probes it again
             reason = str(exc).strip().splitlines()
             raise RuntimeError(f"probe {name} failed on {run_dir}: {type(exc).__name__}"
