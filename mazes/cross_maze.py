@@ -16,6 +16,9 @@ from tolman.validation import positive_int
 
 SPLITS = ("train", "eval")
 
+#: The reset option that starts the eval split's goal cycle at a given goal (the class docstring, Starting State).
+EVAL_GOAL_OFFSET = "eval_goal_offset"
+
 
 def maze_tiles(texture_seed: int, wall_families: tuple[str, ...], floor_families: tuple[str, ...]) -> dict:
     """Wall and floor tiles drawn from ``texture_seed`` alone, so the level seed is the only input."""
@@ -61,6 +64,10 @@ class CrossMazeEnv(TolmanEnv):
     The centre of the two spawn cells at the stem's south end, jittered by up to ``spawn_jitter`` m in x and y,
     facing north. Training episodes pick the goal uniformly among the two goals other than
     ``held_out_goal``; ``split="eval"`` cycles through goals 0, 1, 2 (restarting at 0 on a seeded reset).
+    The reset option ``options={"eval_goal_offset": k}`` (``k`` = 0, 1 or 2; ``split="eval"`` only, else a
+    ``ValueError``) restarts the cycle at goal ``k``, seeded or not: that episode's goal is ``k``, the next ones'
+    ``k + 1``, ``k + 2``, ... (mod 3). The held-out evaluation starts lane ``i`` at goal ``i mod 3``, so episodes
+    run side by side cover the goals equally.
 
     ## Episode End
     Termination on reaching the goal area. Truncation after ``max_episode_steps = 20000`` steps (registry), the
@@ -87,7 +94,7 @@ class CrossMazeEnv(TolmanEnv):
       drawing everything, and faster).
 
     ## Version History
-    * v0: initial release.
+    * v0: initial release. The reset option ``eval_goal_offset`` came later; an episode without it is unchanged.
     """
 
     def __init__(
@@ -175,9 +182,24 @@ class CrossMazeEnv(TolmanEnv):
                        goal_index=goal, goal_xy=self.goal_points[goal], placements=placements)
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[Any, dict]:
+        offset = self._goal_offset(options)  # checked before the episode changes
         if seed is not None:
             self._eval_counter = 0
+        if offset is not None:
+            self._eval_counter = offset
         return super().reset(seed=seed, options=options)
+
+    def _goal_offset(self, options: dict[str, Any] | None) -> int | None:
+        """The ``eval_goal_offset`` reset option, checked; None when not given."""
+        if not options or EVAL_GOAL_OFFSET not in options:
+            return None
+        value = options[EVAL_GOAL_OFFSET]
+        if isinstance(value, bool) or not isinstance(value, int | np.integer) or value not in (0, 1, 2):
+            raise ValueError(f"reset option {EVAL_GOAL_OFFSET} must be 0, 1 or 2, got {value!r}")
+        if self.split != "eval":
+            raise ValueError(f"reset option {EVAL_GOAL_OFFSET} applies to split='eval' only (training goals are "
+                             f"drawn at random), got split={self.split!r}")
+        return int(value)
 
     def _task(self, x: float, y: float) -> tuple[float, bool, bool]:
         ep = self._episode

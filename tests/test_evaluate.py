@@ -135,11 +135,51 @@ def test_the_trainer_and_tolman_evaluate_give_the_same_rows_for_one_checkpoint(
     manifest = json.loads((out / "manifest.json").read_text())
     assert manifest["trainer"] == "external" and manifest["status"] == "complete"
     assert manifest["evaluation"] == json.loads((trained / "manifest.json").read_text())["evaluation"]
+    # A new run's protocol: all 3 episodes side by side, one per goal (version 1 ran 3 lanes of 3 goals each).
+    assert {k: manifest["evaluation"][k] for k in ("version", "lanes", "episodes")} == {
+        "version": 2, "lanes": 3, "episodes": 3}
     assert manifest["env"]["kwargs"] == {"obs_width": 24, "obs_height": 16, "max_episode_steps": 60}  # frame read
     assert manifest["recipe"]["env_kwargs"] == {"obs_width": 24, "obs_height": 16}  # off the model's obs space
     assert (manifest["steps"], manifest["num_timesteps"], manifest["config"]["recipe"]) == (128, 128,
                                                                                            "external:tiny-ppo")
     assert "step 64" in printed and "step 128" in printed
+
+
+def test_a_resumed_old_protocol_run_keeps_its_lanes_and_tolman_evaluate_follows_it(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """A run whose manifest predates protocol version 2 (4 lanes, no ``version``: every run before it) evaluates
+    its resumed session on 4 lanes, so its eval.csv stays one protocol; ``tolman evaluate`` of its checkpoints
+    reads the version off the run's manifest and gives the trainer's rows."""
+    from test_run_integrity import StopAt
+
+    recipe = tmp_path / "tiny.yaml"
+    recipe.write_text(TINY_RECIPE)
+    run_dir = tmp_path / "old"
+    config = dict(env_id=CROSS, schedule="sparse", seed=3, steps=128, out=run_dir, recipe=str(recipe), n_envs=2,
+                  checkpoint_every=64, eval_every=64, eval_episodes=12, vec_env="dummy", progress=False,
+                  env_kwargs={"max_episode_steps": 60})
+    first = train(TrainConfig(**config), callbacks=[StopAt(1)])
+    assert (first.status, first.num_timesteps) == ("interrupted", 64)
+    manifest = json.loads((run_dir / "manifest.json").read_text())
+    new = manifest["evaluation"]
+    assert (new["version"], new["lanes"], new["episodes"]) == (2, 12, 12)  # a new run's: 12 lanes of 1
+    manifest["evaluation"] = {**{k: v for k, v in new.items() if k != "version"}, "lanes": 4}  # as written before
+    (run_dir / "manifest.json").write_text(json.dumps(manifest))
+
+    resumed = train(TrainConfig(**config, resume=True))
+    assert resumed.status == "complete"
+    kept = resumed.manifest["evaluation"]
+    assert (kept["version"], kept["lanes"], kept["episodes"]) == (1, 4, 12)
+    theirs = [r for r in read_rows(run_dir / "eval.csv") if r["step"] == "128"]
+    assert [r["n_episodes"] for r in theirs if r["goal"] in ("0", "1", "2")] == ["4", "4", "4"]
+
+    out = tmp_path / "external"
+    code, _, err = run(capsys, "--env", CROSS, "--checkpoints", str(run_dir / "checkpoints" / "step_128.zip"),
+                       "--out", str(out), "--seed", "3", "--episodes", "12", "--deterministic",
+                       "--env-kwargs", json.dumps({"max_episode_steps": 60}))
+    assert code == 0, err
+    assert read_rows(out / "eval.csv") == theirs
+    assert json.loads((out / "manifest.json").read_text())["evaluation"] == kept
 
 
 def test_a_series_takes_its_steps_from_a_sidecar(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
@@ -221,9 +261,9 @@ def test_a_policy_that_walks_to_the_goal_succeeds_everywhere_and_gets_its_episod
         evaluator.measure(0, LaneActor(lanes, evaluator.venv.action_space, evaluator.seed, "probe"))
     finally:
         evaluator.close()
-    # 4 lanes x 2 episodes, and the lanes step once more into a third episode before the loop sees it is done.
+    # 8 lanes of 1 episode each; a lane that has run its episodes starts no other.
     base = 5 + 1_000_003
-    assert sorted(seeds)[:8] == [base + k for k in range(8)] and len(set(seeds)) == len(seeds)
+    assert evaluator.protocol.lanes == 8 and sorted(seeds) == [base + k for k in range(8)]
 
 
 def test_random_is_the_reference_row_and_a_module_callable_works(tmp_path: Path,

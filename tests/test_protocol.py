@@ -120,9 +120,10 @@ class _Idle:
 
 def _evaluate_fake(tmp_path: Path, **limits: int) -> dict[str, dict[str, str]]:
     split = EvalSplit(_CYCLE, {}, "eval", per_goal=True, held_out_kwarg="held_out_goal")
+    # Protocol version 1: 3 lanes of whole goal cycles from the env's own cycle (this fake has no reset options).
     evaluator = HeldOutEvaluator(split, {}, max_episode_steps=env_episode_limit(_CYCLE), episodes=3,
                                  deterministic=False, seed=0, csv_path=tmp_path / "eval.csv", tight_limit=10,
-                                 held_out_goal=2, **limits)
+                                 held_out_goal=2, version=1, **limits)
     _GoalCycleEnv.steps_taken = 0
     try:
         evaluator.evaluate(_Idle())

@@ -27,6 +27,7 @@ from tolman.validation import output_file, positive_int
 BENCHES: tuple[tuple[str, str], ...] = (
     ("tolman.agents.bench.cli", "add_bench_train_parser"),
     ("tolman.agents.bench.cli", "add_bench_vec_env_parser"),
+    ("tolman.agents.bench.cli", "add_bench_eval_parser"),
     ("tolman.agents.bench.cli", "add_bench_sweep_parser"),
     ("tolman.agents.bench.cli", "add_bench_leaderboard_parser"),
     ("tolman.probes.bench", "add_bench_probes_parser"),

@@ -1,5 +1,6 @@
-"""``tolman bench train|sweep|leaderboard``: argument parsing and printing only, so that ``tolman --help`` never
-imports torch. The measurements are :mod:`tolman.agents.bench.train` and :mod:`tolman.agents.bench.sweep`.
+"""``tolman bench train|vec-env|eval|sweep|leaderboard``: argument parsing and printing only, so that ``tolman --help``
+never imports torch. The measurements are :mod:`tolman.agents.bench.train`, :mod:`tolman.agents.bench.vec_env`,
+:mod:`tolman.agents.bench.evaluation` and :mod:`tolman.agents.bench.sweep`.
 
 ``tolman bench train``: end-to-end training steps/s of each recipe, and its learner-only ceiling.
 
@@ -34,7 +35,7 @@ from tolman.bench import CSV_HELP, default_csv
 from tolman.schedules import parse_steps
 from tolman.validation import positive_int
 
-__all__ = ["add_bench_leaderboard_parser", "add_bench_sweep_parser", "add_bench_train_parser",
+__all__ = ["add_bench_eval_parser", "add_bench_leaderboard_parser", "add_bench_sweep_parser", "add_bench_train_parser",
            "add_bench_vec_env_parser"]
 
 
@@ -150,6 +151,50 @@ def add_bench_vec_env_parser(subparsers: Any) -> None:
     parser.add_argument("--rounds", type=int, default=2, help="alternation rounds (default 2)")
     parser.add_argument("--csv", type=Path, default=default_csv("vec_env"), help=CSV_HELP)
     parser.set_defaults(func=_run_vec_env_bench)
+
+
+def _run_eval_bench(args: argparse.Namespace) -> int:
+    from statistics import median
+
+    from tolman.agents.bench.evaluation import measure_evaluations
+    from tolman.agents.train.envs import check_env_id
+    from tolman.agents.train.recipes import load_recipe
+    from tolman.bench import _report
+
+    check_env_id(args.env)
+    load_recipe(args.recipe, args.env)  # fail on a bad name before the envs are built
+    limit = positive_int("--episode-limit", args.episode_limit)
+    episodes = positive_int("--episodes", args.episodes) if args.episodes is not None else None
+    rounds = positive_int("--rounds", args.rounds)
+    rows = measure_evaluations(args.env, args.recipe, setups=list(args.setups), episode_limit=limit,
+                               episodes=episodes, rounds=rounds)
+    _report(rows, args.csv)
+    ms = {s: median(r.ms_per_eval for r in rows if r.setup == s) for s in args.setups}
+    base = args.setups[0]
+    print(f"\n{args.env}, one evaluation of an untrained {args.recipe} model, episodes cut at {limit} steps "
+          f"(median of {rounds} round(s)): " + "; ".join(
+              f"{s} {ms[s]:.0f} ms ({ms[base] / ms[s]:.2f}x {base})" for s in args.setups))
+    return 0
+
+
+def add_bench_eval_parser(subparsers: Any) -> None:
+    """``tolman bench eval``: one held-out evaluation under the old protocol and the new."""
+    parser = subparsers.add_parser("eval", help="ms and env steps of one held-out evaluation of an untrained model: "
+                                                "4 lanes all stepped (before) vs 12 lanes, finished ones skipped")
+    parser.add_argument("--env", default="Tolman/CrossMaze-v0",
+                        help="training env id (default: Tolman/CrossMaze-v0, held_out_goal=2)")
+    parser.add_argument("--recipe", default="default", help="recipe whose frame, policy and eval settings are used")
+    parser.add_argument("--episode-limit", type=int, default=1000,
+                        help="evaluation episode limit (default 1000; the trainer's is 5000): an untrained agent's "
+                             "episodes run to it")
+    parser.add_argument("--episodes", type=int, default=None, help="episodes per evaluation (default: the recipe's)")
+    # No choices= here: the names live in tolman.agents.bench.evaluation, which imports torch; it checks them.
+    parser.add_argument("--setups", nargs="+", default=["v1-all", "v2"],
+                        help="what to time, the first the baseline: v1-all, v1-skip (4 lanes, finished ones "
+                             "skipped), v2 (default: v1-all v2)")
+    parser.add_argument("--rounds", type=int, default=2, help="alternation rounds (default 2)")
+    parser.add_argument("--csv", type=Path, default=default_csv("eval"), help=CSV_HELP)
+    parser.set_defaults(func=_run_eval_bench)
 
 
 def _run_sweep_bench(args: argparse.Namespace) -> int:

@@ -197,6 +197,36 @@ def _check_run_dir(out: Path, config: dict[str, Any]) -> bool:
     return True
 
 
+def _run_manifest(model_file: Path) -> dict[str, Any] | None:
+    """The manifest of the tolman RUN_DIR that holds ``model_file`` (in ``RUN_DIR/checkpoints/`` or ``RUN_DIR/``);
+    None outside one."""
+    from tolman.agents.rundir.results import read_manifest
+
+    for folder in (model_file.parent, model_file.parent.parent):
+        try:
+            manifest = read_manifest(folder / "manifest.json")
+        except ValueError:  # unreadable: not a run this can follow
+            continue
+        if manifest is not None and "format" in manifest:  # every tolman manifest has one
+            return manifest
+    return None
+
+
+def _protocol_version(model_files: Sequence[Path]) -> int:
+    """The evaluation protocol version of the tolman run that wrote ``model_files`` (its manifest's), so that its
+    checkpoints evaluate as the trainer evaluated them; the newest version for files outside a RUN_DIR, or none.
+
+    :raises ValueError: the files come from runs of different versions.
+    """
+    from tolman.agents.train.evaluation import run_protocol_version
+
+    versions = {path: run_protocol_version(_run_manifest(path)) for path in model_files}
+    if len(set(versions.values())) > 1:
+        raise ValueError(f"--checkpoints: the files come from runs evaluated under different protocol versions "
+                         f"({', '.join(f'{p}: {v}' for p, v in versions.items())}); evaluate each run alone")
+    return next(iter(versions.values()), run_protocol_version(None))
+
+
 def _remove_if_ours(out: Path, existed: bool) -> None:
     """Undo a RUN_DIR this call created but wrote nothing into (only its lock file)."""
     if existed or not out.is_dir():
@@ -224,7 +254,8 @@ def evaluate_agent(
     """Evaluate ``policy`` (or each model of the ``checkpoints`` glob) on ``env_id``'s held-out split into ``out``.
 
     :param policy: ``--policy`` (:mod:`tolman.agents.evaluate.policies`); exclusive with ``checkpoints``.
-    :param checkpoints: a glob of SB3 model zips, one evaluation each (:func:`checkpoint_series`).
+    :param checkpoints: a glob of SB3 model zips, one evaluation each (:func:`checkpoint_series`). Model files
+        in a tolman RUN_DIR are evaluated under that run's protocol version, so they give the trainer's rows.
     :param episodes: episodes per evaluation, rounded as the trainer rounds them
         (:func:`~tolman.agents.train.evaluation.eval_protocol`).
     :param seed: the run's seed; the episodes are :func:`~tolman.agents.train.evaluation.eval_seed`'s of it, as
@@ -287,8 +318,9 @@ def evaluate_agent(
     schedule_info = _schedule(schedule, bare, declared)
     existed = _check_run_dir(out, config)
 
+    models = [p for _, p in series] if series else [Path(policy)] if first_model is not None else []
     evaluator = HeldOutEvaluator.for_run(bare, run_kwargs, episodes=episodes, deterministic=deterministic,
-                                         run_seed=seed, csv_path=out / "eval.csv")
+                                         run_seed=seed, csv_path=out / "eval.csv", version=_protocol_version(models))
     started = now_iso()
     manifest: dict[str, Any] = {
         "format": MANIFEST_FORMAT,

@@ -11,6 +11,14 @@ therefore runs a fixed number of episodes (:class:`EvalProtocol`), each for at m
 than ``episodes × episode_limit`` env steps. An episode the evaluation stopped at ``episode_limit`` before the
 env ended it is *unfinished*; it counts as a failure at the env's full limit, as if it had timed out there.
 
+**What an evaluation costs** is its env steps (one render each) plus one batched policy forward per venv step.
+:func:`run_episodes` steps only the lanes that still have episodes to run, so the env steps are the sum of the
+episodes' lengths (not ``lanes ×`` the longest lane's), and protocol version 2 (:data:`EVAL_PROTOCOL_VERSION`)
+runs all the episodes of an evaluation side by side (up to 12 lanes), so one forward serves up to 12 envs instead
+of 4: a forward costs nearly the same for 12 observations as for 4 (``tolman bench eval``). Version 1, that of
+every run started before it, ran 4 lanes; a resumed run keeps the version its manifest records
+(:func:`run_protocol_version`), so one ``eval.csv`` never mixes two.
+
 **Metrics** (per goal; :func:`eval_rows`), all on the unshaped task reward:
 
 * ``success_rate``: success within the env's full limit ``max_episode_steps``, unfinished episodes counted as
@@ -28,23 +36,26 @@ from __future__ import annotations
 
 import math
 import sys
-from collections.abc import Sequence
+from collections import Counter
+from collections.abc import Mapping, Sequence
+from copy import deepcopy
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any, Protocol
 
 import gymnasium as gym
 import numpy as np
-from stable_baselines3.common.vec_env import VecEnv
+from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
 
 from tolman.agents.rundir.files import atomic_write_csv
 from tolman.agents.train.envs import EvalSplit, eval_split_for, make_vec_env
+from tolman.mazes.cross_maze import EVAL_GOAL_OFFSET  # the reset option of a per-goal split's envs
 from tolman.validation import positive_int
 from tolman.wrappers import RewardWrapperSpec
 
-__all__ = ["DEFAULT_EPISODE_LIMIT", "DEFAULT_TIGHT_LIMIT", "EVAL_COLUMNS", "EVAL_SEED_OFFSET", "Actor", "EvalProtocol",
-           "HeldOutEvaluator", "ModelActor", "env_episode_limit", "eval_protocol", "eval_rows", "eval_seed", "evaluate",
-           "run_episodes"]
+__all__ = ["DEFAULT_EPISODE_LIMIT", "DEFAULT_TIGHT_LIMIT", "EVAL_COLUMNS", "EVAL_GOAL_OFFSET", "EVAL_PROTOCOL_VERSION",
+           "EVAL_SEED_OFFSET", "Actor", "EvalProtocol", "HeldOutEvaluator", "ModelActor", "env_episode_limit",
+           "eval_protocol", "eval_rows", "eval_seed", "evaluate", "run_episodes", "run_protocol_version"]
 
 #: The first seven are the original columns (other code reads them); the rest came with 20,000-step episodes.
 EVAL_COLUMNS = ("step", "split", "goal", "success_rate", "episode_length", "return", "n_episodes",
@@ -53,14 +64,24 @@ EVAL_COLUMNS = ("step", "split", "goal", "success_rate", "episode_length", "retu
 
 #: Evaluation episodes stop here at the latest: 100× the cross maze's shortest paths, 10× the tight limit, and
 #: a quarter of the paper's 20,000. With the mazes' 12 episodes an evaluation costs at most 60,000 env steps
-#: (about a minute on 2 CPU cores), a trained agent's far less.
+#: (1-2 ms each on 2 CPU cores, plus a policy forward per step of the lanes: minutes; ``tolman bench eval``
+#: times one), a trained agent's far less.
 DEFAULT_EPISODE_LIMIT = 5_000
 
 #: "Success within a tight limit": the cross maze's old episode limit, about 10× its shortest paths (45-49).
 DEFAULT_TIGHT_LIMIT = 500
 
-#: Eval envs run in-process; a few in parallel keep the LSTM batched without another worker pool.
-_MAX_EVAL_ENVS = 4
+#: The protocol a new run gets. 1: at most 4 lanes, every lane's goal cycle starting at goal 0 (every run
+#: started before version 2). 2: all episodes side by side, up to :data:`_MAX_EVAL_ENVS` lanes; per-goal
+#: splits start lane ``i`` at goal ``i % 3`` (reset option :data:`EVAL_GOAL_OFFSET`).
+EVAL_PROTOCOL_VERSION = 2
+
+#: Eval envs run in-process, side by side, so one batched policy forward serves all of them: a forward costs
+#: about as much for 12 observations as for 4, and more than an env step (``tolman bench eval``).
+_MAX_EVAL_ENVS = 12
+
+#: Version 1's lanes: what every run started before version 2 recorded (``evaluation.lanes`` ≤ 4).
+_V1_MAX_EVAL_ENVS = 4
 
 #: A run of seed ``s`` evaluates on episodes of seed ``s + EVAL_SEED_OFFSET`` (:func:`eval_seed`): never the
 #: training episodes' seeds, and the same at every evaluation of the run.
@@ -70,6 +91,28 @@ EVAL_SEED_OFFSET = 1_000_003
 def eval_seed(run_seed: int) -> int:
     """The seed of the evaluation episodes of a run of seed ``run_seed`` (the trainer's and ``tolman evaluate``'s)."""
     return int(run_seed) + EVAL_SEED_OFFSET
+
+
+def run_protocol_version(manifest: Mapping[str, Any] | None) -> int:
+    """The evaluation protocol version of the run whose manifest is ``manifest``: the ``version`` its
+    ``evaluation`` records, 1 where it records none (every run started before version 2), and
+    :data:`EVAL_PROTOCOL_VERSION` for no manifest (a new run).
+
+    :raises ValueError: a version this tolman does not know (a run of a newer tolman, say).
+    """
+    if manifest is None:
+        return EVAL_PROTOCOL_VERSION
+    evaluation = manifest.get("evaluation")
+    recorded = evaluation.get("version", 1) if isinstance(evaluation, Mapping) else 1
+    return _check_version(recorded, "the manifest's evaluation.version")
+
+
+def _check_version(version: Any, name: str = "version") -> int:
+    if isinstance(version, bool) or not isinstance(version, int | np.integer) or \
+            not 1 <= int(version) <= EVAL_PROTOCOL_VERSION:
+        raise ValueError(f"{name} must be an evaluation protocol version of this tolman (1 to "
+                         f"{EVAL_PROTOCOL_VERSION}), got {version!r}")
+    return int(version)
 
 
 def env_episode_limit(env_id: str, env_kwargs: dict[str, Any] | None = None) -> int | None:
@@ -86,12 +129,15 @@ def env_episode_limit(env_id: str, env_kwargs: dict[str, Any] | None = None) -> 
 class EvalProtocol:
     """How every evaluation of a run is done (recorded in the manifest as ``evaluation``).
 
-    :ivar episodes: episodes per evaluation (whole goal cycles per lane for per-goal splits).
+    :ivar episodes: episodes per evaluation, the same number on every lane (per-goal splits: the same number
+        per goal).
     :ivar lanes: eval envs run side by side.
     :ivar max_episode_steps: the env's full episode limit, the one training episodes get.
     :ivar episode_limit: the most steps an evaluation episode runs (≤ ``max_episode_steps``).
     :ivar tight_limit: the limit of ``success_tight`` (≤ ``episode_limit``).
     :ivar deterministic: greedy actions instead of sampled ones.
+    :ivar version: how lanes and goals are laid out (:data:`EVAL_PROTOCOL_VERSION`); it decides which episodes
+        run, so a run keeps its version across resumes.
     """
 
     episodes: int
@@ -100,6 +146,13 @@ class EvalProtocol:
     episode_limit: int
     tight_limit: int
     deterministic: bool
+    version: int
+
+    @property
+    def goal_offsets(self) -> list[int] | None:
+        """Per lane, the goal a per-goal split's first episode gets (version 2: lane ``i`` starts at goal
+        ``i % 3``); None where the env's own cycle starts every lane at goal 0 (version 1)."""
+        return [i % 3 for i in range(self.lanes)] if self.version >= 2 else None
 
     @property
     def step_budget(self) -> int:
@@ -120,29 +173,48 @@ def eval_protocol(
     deterministic: bool = False,
     episode_limit: int | None = None,
     tight_limit: int | None = None,
+    version: int = EVAL_PROTOCOL_VERSION,
 ) -> EvalProtocol:
     """The :class:`EvalProtocol` of ``split`` for a run whose episodes end at ``max_episode_steps``.
 
     :param max_episode_steps: the run's episode limit, resolved once per run (:func:`env_episode_limit` of the
         training env); None: the env has none, so the evaluation's own limit is "the" limit.
-    :param episodes: requested episodes per evaluation; per-goal splits round up to whole goal cycles per lane.
+    :param episodes: requested episodes per evaluation, rounded up so that every lane runs as many (and, for
+        per-goal splits, every goal gets as many): see :func:`_lanes`.
     :param episode_limit: evaluation episode limit (default :data:`DEFAULT_EPISODE_LIMIT`), capped at the env's.
     :param tight_limit: limit of ``success_tight`` (default :data:`DEFAULT_TIGHT_LIMIT`), capped likewise.
-    :raises ValueError: a non-positive ``episodes``, ``episode_limit``, ``tight_limit`` or ``max_episode_steps``.
+    :param version: the protocol version (default :data:`EVAL_PROTOCOL_VERSION`; a resumed run's own:
+        :func:`run_protocol_version`).
+    :raises ValueError: a non-positive ``episodes``, ``episode_limit``, ``tight_limit`` or ``max_episode_steps``,
+        or an unknown ``version``.
     """
     episodes = positive_int("episodes", episodes)
+    version = _check_version(version)
     cap = positive_int("episode_limit", DEFAULT_EPISODE_LIMIT if episode_limit is None else episode_limit)
     tight = positive_int("tight_limit", DEFAULT_TIGHT_LIMIT if tight_limit is None else tight_limit)
     # An env without a time limit has only the evaluation's: an episode stopped there timed out at "the" limit.
     full = cap if max_episode_steps is None else positive_int("max_episode_steps", max_episode_steps)
     cap = min(cap, full)
-    lanes = min(_MAX_EVAL_ENVS, episodes)
-    if split.per_goal:
-        # CrossMaze's eval split cycles goals 0, 1, 2 per env: whole cycles give every goal equal episodes.
-        episodes = lanes * 3 * math.ceil(episodes / (3 * lanes))
-    else:
-        episodes = lanes * math.ceil(episodes / lanes)
-    return EvalProtocol(episodes, lanes, full, cap, min(tight, cap), bool(deterministic))
+    lanes, episodes = _lanes(episodes, split.per_goal, version)
+    return EvalProtocol(episodes, lanes, full, cap, min(tight, cap), bool(deterministic), version)
+
+
+def _lanes(episodes: int, per_goal: bool, version: int) -> tuple[int, int]:
+    """``(lanes, episodes)`` for ``episodes`` requested: every lane runs ``episodes / lanes`` of them.
+
+    Version 1: ``min(4, episodes)`` lanes; a per-goal split runs whole goal cycles (0, 1, 2) per lane. Version 2:
+    as few episodes per lane as :data:`_MAX_EVAL_ENVS` lanes allow, then as few lanes as hold them; a per-goal
+    split takes a multiple of 3 lanes, lane ``i`` starting at goal ``i % 3``, so each round of episodes is
+    balanced (12 requested: 12 lanes of 1; 40: 10 lanes of 4, a per-goal split's 12 lanes of 4).
+    """
+    if version == 1:
+        lanes = min(_V1_MAX_EVAL_ENVS, episodes)
+        cycle = 3 if per_goal else 1  # CrossMaze's eval split cycles goals 0, 1, 2 per env from goal 0
+        return lanes, lanes * cycle * math.ceil(episodes / (cycle * lanes))
+    per_lane = math.ceil(episodes / _MAX_EVAL_ENVS)
+    group = 3 if per_goal else 1
+    lanes = group * math.ceil(episodes / (group * per_lane))
+    return lanes, lanes * per_lane
 
 
 class Actor(Protocol):
@@ -180,9 +252,11 @@ def evaluate(
     deterministic: bool = False,
     seed: int = 0,
     cut_at: int | None = None,
+    reset_options: Sequence[dict[str, Any]] | None = None,
 ) -> list[dict[str, Any]]:
     """:func:`run_episodes` of an SB3 ``model`` (:class:`ModelActor`)."""
-    return run_episodes(ModelActor(model, deterministic), venv, episodes, seed=seed, cut_at=cut_at)
+    return run_episodes(ModelActor(model, deterministic), venv, episodes, seed=seed, cut_at=cut_at,
+                        reset_options=reset_options)
 
 
 def run_episodes(
@@ -192,21 +266,33 @@ def run_episodes(
     *,
     seed: int = 0,
     cut_at: int | None = None,
+    reset_options: Sequence[dict[str, Any]] | None = None,
+    skip_finished: bool = True,
 ) -> list[dict[str, Any]]:
     """Run ``episodes`` episodes (rounded up to a multiple of ``venv.num_envs``) of ``actor`` on ``venv``.
 
     Every env runs the same number of episodes, so short (e.g. failed-fast) episodes cannot crowd out long
     ones. The venv is reseeded each call: every evaluation of a run sees the same episodes. An episode's steps
     are bounded by the venv's own time limit. ``cut_at`` is that limit when the evaluation set it below the
-    env's full one: an episode truncated there is ``unfinished`` (the env did not end it). Returns one dict per
-    episode: ``goal`` (``info["goal_index"]``), ``success``, ``length`` (steps run), the unshaped ``return``,
-    and ``unfinished``.
+    env's full one: an episode truncated there is ``unfinished`` (the env did not end it). ``reset_options``: one
+    ``options`` dict per env for the seeded reset that starts the call (SB3's ``VecEnv.set_options``); None:
+    none. Returns one dict per episode: ``goal`` (``info["goal_index"]``), ``success``, ``length`` (steps run),
+    the unshaped ``return``, and ``unfinished``.
 
-    Cost: the loop ends when the slowest env has run its episodes, stepping every env meanwhile, so it takes
-    at most ``episodes × (the venv's episode limit)`` env steps.
+    Cost: a lane (env) that has run its episodes is not stepped again where the venv is a ``DummyVecEnv``, whose
+    envs step one by one (:func:`_step_lanes`; any other VecEnv steps all lanes until the slowest is done), so
+    the call costs the sum of its episodes' lengths in env steps, at most ``episodes ×`` the venv's limit. The
+    actor still gets one observation per lane: a finished lane's last one again, with ``episode_start`` False,
+    and its action is dropped. So the batch keeps its size, sampled actions draw the same random numbers as when
+    every lane was stepped, and each episode is the one it was then. ``skip_finished=False`` steps every lane
+    until the slowest is done, as evaluations did before (``tolman bench eval`` times both).
     """
     n = venv.num_envs
     per_env = max(1, math.ceil(episodes / n))
+    if reset_options is not None:
+        if len(reset_options) != n:
+            raise ValueError(f"reset_options must hold one dict per env ({n}), got {len(reset_options)}")
+        venv.set_options([dict(o) for o in reset_options])
     venv.seed(seed)
     obs = venv.reset()
     last_infos: list[dict[str, Any]] = list(getattr(venv, "reset_infos", None) or [{} for _ in range(n)])
@@ -215,30 +301,70 @@ def run_episodes(
     returns = np.zeros(n)
     lengths = np.zeros(n, dtype=int)
     results: list[dict[str, Any]] = []
-    while (done_count < per_env).any():
+    alone = skip_finished and _steps_lanes_alone(venv)
+    while (running := done_count < per_env).any():
         actions = actor.act(obs, starts, last_infos)
-        obs, _, dones, infos = venv.step(actions)
+        if alone:
+            obs, dones, infos = _step_lanes(venv, actions, running, last=done_count == per_env - 1)
+        else:
+            obs, _, dones, infos = venv.step(actions)
         reset_infos = getattr(venv, "reset_infos", None)
-        for i in range(n):
+        for i in np.flatnonzero(running):
             returns[i] += float(infos[i].get("sparse_reward", 0.0))
             lengths[i] += 1
             if dones[i]:
-                if done_count[i] < per_env:
-                    truncated = bool(infos[i].get("TimeLimit.truncated", False))
-                    results.append({
-                        "goal": infos[i].get("goal_index"),
-                        "success": bool(infos[i].get("is_success", False)),
-                        "length": int(lengths[i]),
-                        "return": float(returns[i]),
-                        "unfinished": truncated and cut_at is not None and lengths[i] == cut_at,
-                    })
+                truncated = bool(infos[i].get("TimeLimit.truncated", False))
+                results.append({
+                    "goal": infos[i].get("goal_index"),
+                    "success": bool(infos[i].get("is_success", False)),
+                    "length": int(lengths[i]),
+                    "return": float(returns[i]),
+                    "unfinished": truncated and cut_at is not None and lengths[i] == cut_at,
+                })
                 done_count[i] += 1
                 returns[i] = 0.0
                 lengths[i] = 0
-            # The observation of a done lane is its next episode's first: its info is the reset's.
-            last_infos[i] = (reset_infos[i] if dones[i] and reset_infos else infos[i])
-        starts = dones
+            # The observation of a lane that starts an episode is that episode's first: its info is the reset's.
+            restarted = dones[i] and done_count[i] < per_env
+            last_infos[i] = reset_infos[i] if restarted and reset_infos else infos[i]
+        # A finished lane starts nothing: the actor keeps its state, and its actions are dropped.
+        starts = np.asarray(dones, dtype=bool) & (done_count < per_env)
     return results
+
+
+def _steps_lanes_alone(venv: VecEnv) -> bool:
+    """Whether :func:`_step_lanes` may step ``venv``: a ``DummyVecEnv`` whose ``step_wait`` is SB3's own (the
+    semantics it replicates)."""
+    return isinstance(venv, DummyVecEnv) and type(venv).step_wait is DummyVecEnv.step_wait
+
+
+def _step_lanes(
+    venv: DummyVecEnv, actions: Any, active: np.ndarray, last: np.ndarray,
+) -> tuple[Any, np.ndarray, list[dict[str, Any]]]:
+    """One ``venv.step(actions)`` of the ``active`` envs only, as SB3's ``DummyVecEnv.step_wait`` steps each env.
+
+    An active env's step is SB3's: ``done = terminated or truncated``, ``info["TimeLimit.truncated"] = truncated
+    and not terminated``; on done ``info["terminal_observation"]`` and an auto-reset, its info in
+    ``venv.reset_infos``, except where ``last`` says that episode was the env's last of the call: a finished
+    lane is not stepped again, so its reset (a render) would be wasted, and the next call reseeds and resets
+    every env anyway. An inactive env is not touched: its observation in the batch stays what it was, its done
+    is False and its info empty. Returns ``(obs, dones, infos)``.
+    """
+    n = venv.num_envs
+    dones = np.zeros(n, dtype=bool)
+    for i in np.flatnonzero(active):
+        obs, venv.buf_rews[i], terminated, truncated, info = venv.envs[i].step(actions[i])
+        dones[i] = terminated or truncated
+        info["TimeLimit.truncated"] = truncated and not terminated
+        if dones[i]:
+            info["terminal_observation"] = obs
+            if not last[i]:
+                obs, venv.reset_infos[i] = venv.envs[i].reset()
+        venv.buf_infos[i] = info
+        venv._save_obs(i, obs)
+    venv.buf_dones[:] = dones
+    infos = [deepcopy(venv.buf_infos[i]) if active[i] else {} for i in range(n)]
+    return venv._obs_from_buf(), dones, infos
 
 
 def _summary(step: int, split: str, goal: str, episodes: list[dict[str, Any]], limits: EvalProtocol) -> dict:
@@ -303,6 +429,8 @@ class HeldOutEvaluator:
         the ``train`` / ``held_out`` goal groups of a per-goal split; None: no such groups.
     :param wrapper: the run's :class:`tolman.wrappers.RewardSchedule` (``--potential``), around the eval envs too
         (in ``sparse`` mode: its ``sparse_reward`` and ``is_success`` are what is measured); None: none.
+    :param version: the protocol version (:func:`eval_protocol`): :data:`EVAL_PROTOCOL_VERSION` for a new run,
+        a resumed run's own (:func:`run_protocol_version`).
     """
 
     def __init__(
@@ -320,13 +448,14 @@ class HeldOutEvaluator:
         tight_limit: int | None = None,
         held_out_goal: int | None = None,
         wrapper: RewardWrapperSpec | None = None,
+        version: int = EVAL_PROTOCOL_VERSION,
     ) -> None:
         self.split = split
         self.wrapper = wrapper
         self.max_episode_steps = max_episode_steps  # the run's limit; the manifest records this very value
         self.held_out_goal = held_out_goal if split.per_goal else None
         self.protocol = eval_protocol(split, max_episode_steps, episodes, deterministic=deterministic,
-                                      episode_limit=episode_limit, tight_limit=tight_limit)
+                                      episode_limit=episode_limit, tight_limit=tight_limit, version=version)
         self.env_kwargs = {**env_kwargs, **split.kwargs, "reward": "sparse",
                            "max_episode_steps": self.protocol.episode_limit}
         self.episodes = self.protocol.episodes
@@ -348,18 +477,20 @@ class HeldOutEvaluator:
         csv_path: Path,
         rows: Sequence[dict[str, Any]] = (),
         wrapper: RewardWrapperSpec | None = None,
+        version: int = EVAL_PROTOCOL_VERSION,
     ) -> HeldOutEvaluator:
         """The evaluator of a run on the registered ``env_id`` with training ``env_kwargs``: the spec's held-out
         split (:func:`~tolman.agents.train.envs.eval_split_for`), the run's episode limit
-        (:func:`env_episode_limit`), its held-out goal, and the episodes of :func:`eval_seed` of ``run_seed``; warns
-        when the env has no held-out split."""
+        (:func:`env_episode_limit`), its held-out goal, the episodes of :func:`eval_seed` of ``run_seed``, and
+        protocol ``version`` (:func:`run_protocol_version` of the run's manifest); warns when the env has no
+        held-out split."""
         split = eval_split_for(env_id)
         if split.split == "train":  # resolved, so env_id is filled in: the label says it
             print(f"tolman: warning: {env_id} has no held-out eval split; evaluating on the training env "
                   "(recorded as eval_env.eval_on_training_env in the manifest)", file=sys.stderr)
         return cls(split, env_kwargs, max_episode_steps=env_episode_limit(env_id, env_kwargs), episodes=episodes,
                    deterministic=deterministic, seed=eval_seed(run_seed), csv_path=csv_path, rows=rows,
-                   held_out_goal=split.held_out_goal(env_id, env_kwargs), wrapper=wrapper)
+                   held_out_goal=split.held_out_goal(env_id, env_kwargs), wrapper=wrapper, version=version)
 
     def has_step(self, step: int) -> bool:
         """Whether ``eval.csv`` already holds an evaluation at ``step``."""
@@ -377,11 +508,37 @@ class HeldOutEvaluator:
         """One evaluation of ``actor`` under the protocol: the eval.csv rows of ``step`` (:func:`eval_rows`),
         not kept or written. ``tolman evaluate`` runs an agent it did not train through this, the trainer
         through :meth:`evaluate`."""
-        venv = self._eval_venv()
+        return eval_rows(step, self.split, self.run(actor), self.held_out_goal, self.protocol)
+
+    def run(self, actor: Actor, *, skip_finished: bool = True) -> list[dict[str, Any]]:
+        """The episodes of one evaluation of ``actor`` (:func:`run_episodes`' dicts), each goal of a per-goal
+        split given equal episodes. ``skip_finished=False``: every lane stepped to the end (``tolman bench eval``).
+
+        :raises ValueError: a per-goal split whose env did not give the goals equal episodes (it ignores the reset
+            option :data:`EVAL_GOAL_OFFSET`).
+        """
         limits = self.protocol
         cut_at = limits.episode_limit if limits.episode_limit < limits.max_episode_steps else None
-        results = run_episodes(actor, venv, self.episodes, seed=self.seed, cut_at=cut_at)
-        return eval_rows(step, self.split, results, self.held_out_goal, self.protocol)
+        results = run_episodes(actor, self._eval_venv(), self.episodes, seed=self.seed, cut_at=cut_at,
+                               reset_options=self._reset_options(), skip_finished=skip_finished)
+        self._check_goals(results)
+        return results
+
+    def _reset_options(self) -> list[dict[str, Any]] | None:
+        offsets = self.protocol.goal_offsets if self.split.per_goal else None
+        return None if offsets is None else [{EVAL_GOAL_OFFSET: g} for g in offsets]
+
+    def _check_goals(self, results: list[dict[str, Any]]) -> None:
+        """A per-goal split's goals 0, 1, 2 got equal episodes: the per-goal rows compare only then, and an env
+        that ignores :data:`EVAL_GOAL_OFFSET` (a per-goal split of one's own) would silently skew them."""
+        if not self.split.per_goal:
+            return
+        counts = Counter(e["goal"] for e in results)
+        if set(counts) != {0, 1, 2} or len(set(counts.values())) != 1:
+            raise ValueError(
+                f"the per-goal eval split of {self.split.env_id} gave episodes per goal {dict(counts)}, not "
+                f"equal numbers of goals 0, 1 and 2: its eval envs must cycle goals 0, 1, 2 from a seeded "
+                f"reset, starting at the reset option {EVAL_GOAL_OFFSET!r} (as CrossMaze's split='eval' does)")
 
     @property
     def venv(self) -> VecEnv:

@@ -72,7 +72,7 @@ from tolman.agents.train.callbacks import (
 )
 from tolman.agents.train.config import VEC_ENV_KINDS, TrainConfig, budget_timesteps
 from tolman.agents.train.envs import build_env, check_env_id, cpu_count, learner_env_kwargs, make_vec_env
-from tolman.agents.train.evaluation import EVAL_COLUMNS, HeldOutEvaluator
+from tolman.agents.train.evaluation import EVAL_COLUMNS, HeldOutEvaluator, run_protocol_version
 from tolman.agents.train.manifest import initial_manifest, now_iso, package_versions
 from tolman.agents.train.recipes import Recipe, load_recipe
 from tolman.agents.train.resume import ResumePoint, resume_point, run_identity
@@ -228,11 +228,12 @@ def _begin_session(
 ) -> _Run:
     """The session's run state, with the initial manifest written (status ``running``)."""
     # The held-out split, the run's episode limit, its held-out goal and the evaluation seed, resolved once
-    # (HeldOutEvaluator.for_run, which `tolman evaluate` uses too); the manifest records the same values.
+    # (HeldOutEvaluator.for_run, which `tolman evaluate` uses too); the manifest records the same values. A
+    # resumed run keeps its protocol version, so that its eval.csv stays one protocol.
     evaluator = HeldOutEvaluator.for_run(
         env_id, env_kwargs, episodes=int(cfg.eval_episodes or recipe.eval["episodes"]),
         deterministic=bool(recipe.eval["deterministic"]), run_seed=cfg.seed, csv_path=point.run_dir / "eval.csv",
-        rows=point.eval_rows(), wrapper=wrapper,
+        rows=point.eval_rows(), wrapper=wrapper, version=run_protocol_version(point.old),
     )
     run = _Run(cfg, schedule, point.run_dir, evaluator, wrapper)
     run.session = {"started_at": now_iso(), "start_step": point.start, "end_step": point.start, "steps_per_s": None,
