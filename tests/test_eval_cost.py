@@ -393,3 +393,21 @@ def test_bench_eval_times_the_old_and_the_new_protocol(tmp_path: Path, capsys: p
     assert "v2" in capsys.readouterr().out.splitlines()[-1]
     assert cli_main(["bench", "eval", "--setups", "v3", "--csv", str(out)]) == 2
     assert "--setups must name some of v1-all, v1-skip, v2" in capsys.readouterr().err
+
+
+def test_bench_eval_takes_a_saved_model(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from tolman.agents.bench.evaluation import _untrained_model
+    from tolman.agents.train.envs import learner_env_kwargs
+    from tolman.agents.train.recipes import load_recipe
+    from tolman.cli import main as cli_main
+
+    recipe = load_recipe("default", CROSS)
+    kwargs = learner_env_kwargs(CROSS, recipe.gamma, recipe.env_kwargs, {"held_out_goal": 2})
+    _untrained_model(CROSS, "default", kwargs, seed=0).save(tmp_path / "step_0.zip")
+    out = tmp_path / "eval.csv"
+    assert cli_main(["bench", "eval", "--episode-limit", "5", "--rounds", "1", "--model",
+                     str(tmp_path / "step_0.zip"), "--csv", str(out)]) == 0
+    assert str(tmp_path / "step_0.zip") in capsys.readouterr().out.splitlines()[-1]
+    assert [r["setup"] for r in csv.DictReader(out.open())] == ["v1-all", "v2"]
+    assert cli_main(["bench", "eval", "--model", str(tmp_path / "nope.zip"), "--csv", str(out)]) == 2
+    assert "--model: no such file" in capsys.readouterr().err

@@ -167,11 +167,12 @@ def _run_eval_bench(args: argparse.Namespace) -> int:
     episodes = positive_int("--episodes", args.episodes) if args.episodes is not None else None
     rounds = positive_int("--rounds", args.rounds)
     rows = measure_evaluations(args.env, args.recipe, setups=list(args.setups), episode_limit=limit,
-                               episodes=episodes, rounds=rounds)
+                               episodes=episodes, rounds=rounds, model_path=args.model)
     _report(rows, args.csv)
     ms = {s: median(r.ms_per_eval for r in rows if r.setup == s) for s in args.setups}
     base = args.setups[0]
-    print(f"\n{args.env}, one evaluation of an untrained {args.recipe} model, episodes cut at {limit} steps "
+    what = f"an untrained {args.recipe} model" if args.model is None else f"{args.model}"
+    print(f"\n{args.env}, one evaluation of {what}, episodes cut at {limit} steps "
           f"(median of {rounds} round(s)): " + "; ".join(
               f"{s} {ms[s]:.0f} ms ({ms[base] / ms[s]:.2f}x {base})" for s in args.setups))
     return 0
@@ -193,6 +194,9 @@ def add_bench_eval_parser(subparsers: Any) -> None:
                         help="what to time, the first the baseline: v1-all, v1-skip (4 lanes, finished ones "
                              "skipped), v2 (default: v1-all v2)")
     parser.add_argument("--rounds", type=int, default=2, help="alternation rounds (default 2)")
+    parser.add_argument("--model", type=Path, default=None,
+                        help="a checkpoint (RUN_DIR/checkpoints/step_N.zip of a run of --recipe) instead of an "
+                             "untrained model: a learning agent's episodes differ in length")
     parser.add_argument("--csv", type=Path, default=default_csv("eval"), help=CSV_HELP)
     parser.set_defaults(func=_run_eval_bench)
 

@@ -1,7 +1,8 @@
 """What one held-out evaluation costs: the protocol every run had before version 2 against version 2.
 
 Used by ``tolman bench eval`` (:mod:`tolman.agents.bench.cli`). One evaluation of an *untrained* model of a recipe
-(its episodes run to the episode limit, as early in a run) on the env's held-out split, exactly as the trainer
+(its episodes run to the episode limit, as early in a run), or of a saved checkpoint (``--model``), on the env's
+held-out split, exactly as the trainer
 runs it (:meth:`~tolman.agents.train.evaluation.HeldOutEvaluator.run`, one torch thread as in rollouts), under
 each setup of :data:`EVAL_SETUPS`:
 
@@ -115,10 +116,19 @@ def _evaluator(env_id: str, kwargs: dict[str, Any], episodes: int, episode_limit
     return evaluator
 
 
+def _saved_model(path: Path, recipe_name: str, env_id: str) -> Any:
+    """A saved model (a run's ``checkpoints/step_N.zip``) of the recipe's learner class."""
+    if not Path(path).is_file():
+        raise ValueError(f"--model: no such file {path}")
+    return load_recipe(recipe_name, env_id).algo_class().load(str(path), device="cpu")
+
+
 def measure_evaluations(env_id: str, recipe_name: str, *, setups: list[str], episode_limit: int,
-                        episodes: int | None = None, rounds: int = 2, seed: int = 0,
+                        episodes: int | None = None, rounds: int = 2, seed: int = 0, model_path: Path | None = None,
                         progress: bool = True) -> list[EvalCost]:
-    """``rounds`` × one evaluation per setup (:data:`EVAL_SETUPS`, alternating), of one untrained model.
+    """``rounds`` × one evaluation per setup (:data:`EVAL_SETUPS`, alternating), of one untrained model (or of
+    ``model_path``, a checkpoint of a run of ``recipe_name``: a learning agent's episodes differ in length, which is
+    where skipping finished lanes pays).
 
     :param env_id: the training env (``held_out_goal=2`` where it takes one); its spec's held-out split is measured.
     :param recipe_name: the recipe whose frame, policy and eval settings are used.
@@ -144,7 +154,8 @@ def measure_evaluations(env_id: str, recipe_name: str, *, setups: list[str], epi
         for label in setups:
             evaluators[label] = _evaluator(env_id, kwargs, episodes, episode_limit, deterministic,
                                            EVAL_SETUPS[label][0])
-        model = _untrained_model(env_id, recipe_name, kwargs, seed)
+        model = (_untrained_model(env_id, recipe_name, kwargs, seed) if model_path is None
+                 else _saved_model(model_path, recipe_name, env_id))
         for round_index in range(rounds):
             episodes_of: dict[str, list[dict[str, Any]]] = {}
             for label in setups:
