@@ -5,11 +5,12 @@
 # * RoomSeen 150k: held-out (RoomUnseen) success 0.2-0.47 at 150k over the tuning runs (random 0.06), about
 #   7.5 min per trial. 100k was still near random for some seeds.
 # * CrossMaze, goal 2 held out, 250k: Only Dense and Only Sparse (seed 0) both reach every training goal within
-#   20,000 steps and most within 500 by 200-250k (training episode length 450-470), 16 and 21 min per trial
-#   including the evaluations. At 100k neither had.
+#   5,000 steps (the evaluation's cap) and most within 500 by 200-250k (training episode length 450-470), 16 and
+#   21 min per trial including the evaluations. At 100k neither had.
 # Whole preset, estimated from those per-trial times on 2 cores: 45 x 7.5 + 30 x 19 core-minutes / 2 = about 7.6 h;
 # measured in the laptop sweep itself (74 trials): 8.7 and 19.2 min per trial on average, so about 8.1 h. A cross-maze
-# run that fails takes longest (up to 28 min): each of its 12 evaluation episodes runs to the 20,000-step limit.
+# run that fails takes longest (up to 28 min): each of its 12 evaluation episodes runs to the evaluation's 5,000-step
+# cap (an episode cut there counts as a failure at the 20,000-step limit).
 description: "RoomSeen (eval RoomUnseen) x 9 schedules x 5 seeds at 150k; CrossMaze goal 2 held out x 6 schedules x 5 seeds at 250k"
 wall_time: "about 8.1 hours on 2 CPU cores, from measured per-trial wall times (8.7 min per room trial, 19.2 min per cross-maze trial on average, one per core; results/README.md)"
 recipe: default
