@@ -25,7 +25,8 @@ __all__ = ["markdown", "plot_curves", "plot_profiles", "section_title", "slug"]
 _TABLE_METRICS = ("success_rate", "success_tight", "success_auc", "episode_length", "episode_length_median",
                   "sharpness")
 #: Metrics with a probability-of-improvement table in the Markdown (all are in improvement.csv): success within
-#: the tight limit where eval.csv has it (within 20,000 steps success saturates in the mazes), and episode length.
+#: the tight limit where eval.csv has it (success within the 5,000-step evaluation cap saturates in the mazes), and
+#: episode length.
 _POI_METRICS = ("success_tight", "episode_length")
 #: Learning-curve panels: the metric and its y-axis label.
 # The split and goal group (held-out by default, another with --goal) are in each figure's title.
