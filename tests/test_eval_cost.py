@@ -6,6 +6,10 @@
 * Protocol version 2 runs all the episodes of an evaluation side by side, lane ``i`` starting at goal ``i % 3``
   (CrossMaze's reset option ``eval_goal_offset``), so every goal still gets equal episodes; version 1 (every
   earlier run) is unchanged.
+* Version 2 forwards only the running lanes (``compact``): an actor whose randomness and memory are its lanes' own
+  plays every episode as in the full batch, the rows forwarded are the episodes' lengths, a model's LSTM state of
+  a lane is untouched while it has no row, ``tolman evaluate``'s per-lane policies get their own lanes' rows, and
+  an actor without ``lanes`` still gets the full batch.
 """
 
 from __future__ import annotations
@@ -29,6 +33,7 @@ import tolman  # noqa: F401  (registers the Tolman/* ids)
 from tolman.agents.train.evaluation import (
     EVAL_PROTOCOL_VERSION,
     HeldOutEvaluator,
+    ModelActor,
     env_episode_limit,
     eval_protocol,
     run_episodes,
@@ -375,24 +380,286 @@ def test_the_goal_offset_is_for_the_eval_split_only() -> None:
         env.close()
 
 
+# ------------------------------------------------------------------------- version 2: running lanes only
+class LanePilot:
+    """:class:`NoisyPilot`'s steering, but with each lane's randomness and memory its own: a generator per lane,
+    and a per-lane step count (reset by ``episode_start``) that makes every 9th step of an episode a random one.
+    Its actions depend on the lane's frame, info, start flag and history, so a row given to the wrong lane, or a
+    lane's start flag or info lost, changes episodes; and it plays each lane alike whatever rows it gets with it.
+    Records the size of every batch."""
+
+    def __init__(self, seed: int, lanes: int, noise: float = 0.2) -> None:
+        self.rngs = [np.random.default_rng([seed, lane]) for lane in range(lanes)]
+        self.t = np.zeros(lanes, dtype=int)
+        self.noise = noise
+        self.batches: list[int] = []
+
+    def act(self, obs: Any, episode_start: np.ndarray, infos: Sequence[dict[str, Any]],
+            lanes: np.ndarray | None = None) -> np.ndarray:
+        frames = obs["image"] if isinstance(obs, dict) else obs
+        ids = np.arange(len(self.rngs)) if lanes is None else lanes
+        assert len(frames) == len(episode_start) == len(infos) == len(ids)
+        self.batches.append(len(ids))
+        actions = []
+        for row, lane in enumerate(ids):
+            self.t[lane] = 0 if episode_start[row] else self.t[lane] + 1
+            rng = self.rngs[lane]
+            bright = int(frames[row].mean())  # the frame's part: a wrong row is another frame
+            if rng.random() < self.noise or self.t[lane] % 9 == 8:
+                actions.append(int(bright + rng.integers(3)) % 3)
+            else:
+                actions.append(NoisyPilot._steer(infos[row]))
+        return np.array(actions)
+
+
+@pytest.mark.parametrize(("env_id", "kwargs", "lanes", "episodes"), [
+    (CROSS, {**SMALL, "split": "eval", "max_episode_steps": 75}, 12, 12),  # version 2's layout: 12 lanes of 1
+    (CROSS, {**SMALL, "split": "eval", "max_episode_steps": 75}, 6, 18),  # 6 lanes of 3: episode starts mid-run
+    (ROOM, {**SMALL, "max_episode_steps": 50}, 4, 12),  # dict observations
+], ids=["cross-12x1", "cross-6x3", "room-dict"])
+def test_forwarding_only_running_lanes_leaves_each_lanes_episodes_as_in_the_full_batch(
+        env_id: str, kwargs: dict[str, Any], lanes: int, episodes: int) -> None:
+    venv = counted_venv(env_id, kwargs, lanes)
+    options = [{"eval_goal_offset": i % 3} for i in range(lanes)] if env_id == CROSS else None
+    cut_at = kwargs["max_episode_steps"]
+    try:
+        if options:
+            venv.set_options(options)
+        reference = all_lanes_run_episodes(LanePilot(5, lanes), venv, episodes, seed=11, cut_at=cut_at)
+        full_pilot, compact_pilot = LanePilot(5, lanes), LanePilot(5, lanes)
+        full = run_episodes(full_pilot, venv, episodes, seed=11, cut_at=cut_at, reset_options=options)
+        steps_of(venv)
+        compact = run_episodes(compact_pilot, venv, episodes, seed=11, cut_at=cut_at, reset_options=options,
+                               compact=True)
+        stepped = steps_of(venv)
+    finally:
+        venv.close()
+    lengths = [e["length"] for e in compact]
+    assert {e["success"] for e in compact} == {True, False} and len(set(lengths)) > 2, "a mixed evaluation"
+    assert compact == full == reference  # every key of every episode, in the same order
+    # Each running lane-step was forwarded once (and stepped once); the full batch forwarded every lane each time.
+    assert sum(compact_pilot.batches) == sum(lengths) == sum(stepped)
+    assert full_pilot.batches == [lanes] * len(full_pilot.batches) == [lanes] * len(compact_pilot.batches)
+    assert min(compact_pilot.batches) < lanes and compact_pilot.batches[0] == lanes
+
+
+def test_an_actor_without_lanes_gets_the_full_batch() -> None:
+    """:class:`NoisyPilot` (``act`` without ``lanes``) draws torch and numpy numbers per row: its episodes under
+    ``compact=True`` are the full batch's only if it got every lane's row at every step."""
+    kwargs = {**SMALL, "split": "eval", "max_episode_steps": 75}
+    venv = counted_venv(CROSS, kwargs, 6)
+    options = [{"eval_goal_offset": i % 3} for i in range(6)]
+    sizes: list[int] = []
+
+    class Sized(NoisyPilot):
+        def act(self, obs: Any, episode_start: np.ndarray, infos: Sequence[dict[str, Any]]) -> np.ndarray:
+            sizes.append(len(episode_start))
+            return super().act(obs, episode_start, infos)
+
+    try:
+        full = run_episodes(NoisyPilot(7), venv, 12, seed=11, cut_at=75, reset_options=options)
+        compact = run_episodes(Sized(7), venv, 12, seed=11, cut_at=75, reset_options=options, compact=True)
+    finally:
+        venv.close()
+    assert compact == full and len({e["length"] for e in full}) > 2
+    assert set(sizes) == {6} and sum(sizes) > sum(e["length"] for e in full)  # finished lanes' rows too
+
+
+class _LaneRecorder(_Recorder):
+    """:class:`_Recorder` that takes ``lanes``: records each batch's lanes."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.rows: list[list[int]] = []
+
+    def act(self, obs: Any, episode_start: np.ndarray, infos: Sequence[dict[str, Any]],
+            lanes: np.ndarray | None = None) -> np.ndarray:
+        ids = list(range(len(episode_start))) if lanes is None else [int(i) for i in lanes]
+        self.rows.append(ids)
+        for row in np.flatnonzero(episode_start):
+            self.goals.setdefault(ids[row], []).append(int(infos[row]["goal_index"]))
+        return np.zeros(len(episode_start), dtype=np.int64)
+
+
+def test_version_2_forwards_the_running_lanes_only_and_version_1_every_lane(tmp_path: Path) -> None:
+    """12 lanes of one episode each (4 of 5 steps, 4 of 30, 4 of 40): version 2 forwards 12 rows 5 times, the 8
+    lanes of 30 and 40 until step 30, then the 4 of 40: the episodes' 300 rows. Version 1 (4 lanes of 3, every
+    lane from goal 0: 75 steps each) forwards every lane's row every step."""
+    new, old = _fake_evaluator(tmp_path), _fake_evaluator(tmp_path, version=1)
+    recorder, full = _LaneRecorder(), _LaneRecorder()
+    try:
+        episodes = new.run(recorder)
+        forced = new.run(full, compact=False)
+        old.run(v1 := _LaneRecorder())
+    finally:
+        new.close()
+        old.close()
+    assert sum(e["length"] for e in episodes) == sum(map(len, recorder.rows)) == 300
+    assert [len(r) for r in recorder.rows] == [12] * 5 + [8] * 25 + [4] * 10
+    assert recorder.rows[-1] == [i for i in range(12) if i % 3 == 2]  # the goal-2 lanes: 40 steps
+    assert recorder.goals == {i: [i % 3] for i in range(12)}
+    assert forced == episodes and full.rows == [list(range(12))] * 40
+    assert v1.rows == [list(range(4))] * 75
+
+
+def test_version_1_forwards_every_lane_where_lanes_finish_apart(tmp_path: Path) -> None:
+    """The cross maze under version 1 (4 lanes of 3 episodes, which end apart): a lanes-taking actor still gets
+    all 4 rows at every step, a finished lane's too, so version 1's sampled actions stay as they were."""
+    evaluator = HeldOutEvaluator.for_run(CROSS, {**SMALL, "max_episode_steps": 75}, episodes=12, deterministic=False,
+                                         run_seed=0, csv_path=tmp_path / "eval.csv", version=1)
+    pilot = LanePilot(5, 4)
+    try:
+        episodes = evaluator.run(pilot)
+    finally:
+        evaluator.close()
+    assert evaluator.protocol.lanes == 4 and set(pilot.batches) == {4}
+    assert sum(pilot.batches) > sum(e["length"] for e in episodes)  # some lane finished before the slowest
+
+
+def _lstm_model(env_id: str, recurrent: bool = True) -> Any:
+    from sb3_contrib import RecurrentPPO
+    from stable_baselines3 import PPO
+
+    venv = DummyVecEnv([lambda: gym.make(env_id)])
+    if recurrent:
+        model = RecurrentPPO("MlpLstmPolicy", venv, n_steps=8, batch_size=8, seed=0, device="cpu",
+                             policy_kwargs={"lstm_hidden_size": 8, "net_arch": []})
+    else:
+        model = PPO("MlpPolicy", venv, n_steps=8, batch_size=8, seed=0, device="cpu")
+    venv.close()
+    return model
+
+
+def _state_after(model: Any, steps: int) -> np.ndarray:
+    """The LSTM state (h and c, stacked) of one lane after ``steps`` forwards of the fake env's zero observation
+    from an episode start, forwarded alone."""
+    actor = ModelActor(model)
+    for t in range(steps):
+        actor.act(np.zeros((1, 1), np.float32), np.array([t == 0]), [{}])
+    return np.stack(actor.state)[:, :, 0]
+
+
+def test_a_models_lstm_state_is_kept_per_lane(tmp_path: Path) -> None:
+    """12 lanes of 2 episodes (the fake env's zero observations: a lane's LSTM state depends only on the steps
+    since its episode started). After a compact evaluation, each lane's state is that of its last episode's
+    length forwarded alone: untouched while the slower lanes ran on, and reset at its second episode. The full
+    batch (version 1's way) forwards finished lanes on, so there their states are the slowest lane's."""
+    model = _lstm_model(_FAKE)
+    assert not np.allclose(_state_after(model, 5), _state_after(model, 40), atol=1e-4)  # the test can tell
+    evaluator = _fake_evaluator(tmp_path, episodes=24)
+    compact, full = ModelActor(model), ModelActor(model)
+    try:
+        episodes = evaluator.run(compact)
+        assert evaluator.run(full, compact=False) == episodes
+    finally:
+        evaluator.close()
+    assert (evaluator.protocol.lanes, len(episodes)) == (12, 24)
+    # Lane i runs goals i % 3, then (i + 1) % 3: its state saw the second episode's steps since its reset.
+    length = {0: 5, 1: 30, 2: 40}
+    last = [length[(i + 1) % 3] for i in range(12)]
+    total = [length[i % 3] + length[(i + 1) % 3] for i in range(12)]  # 35, 70 or 45 steps
+    mine, theirs = np.stack(compact.state), np.stack(full.state)  # (h and c, layers, lanes, hidden)
+    assert mine.shape[2] == theirs.shape[2] == 12
+    for lane in range(12):
+        np.testing.assert_allclose(mine[:, :, lane], _state_after(model, last[lane]), atol=1e-5)
+        # The full batch forwarded it on to step 70 (episode_start False): the state of last + 70 - total steps.
+        np.testing.assert_allclose(theirs[:, :, lane], _state_after(model, last[lane] + 70 - total[lane]),
+                                   atol=1e-5)
+
+
+def test_a_feed_forward_model_runs_compact_too(tmp_path: Path) -> None:
+    """SB3's ``PPO`` returns no state: a compact evaluation keeps none and plays every episode."""
+    evaluator = _fake_evaluator(tmp_path)
+    actor = ModelActor(_lstm_model(_FAKE, recurrent=False))
+    try:
+        episodes = evaluator.run(actor)
+    finally:
+        evaluator.close()
+    assert actor.state is None and sorted(e["length"] for e in episodes) == sorted([5, 30, 40] * 4)
+
+
+class _LaneTag(gym.Wrapper):
+    """Puts its lane's index into every info (reset and step), for the policies to check."""
+
+    def __init__(self, env: gym.Env, lane: int) -> None:
+        super().__init__(env)
+        self.lane = lane
+
+    def reset(self, **kwargs: Any) -> Any:
+        obs, info = self.env.reset(**kwargs)
+        return obs, {**info, "lane": self.lane}
+
+    def step(self, action: Any) -> Any:
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        return obs, reward, terminated, truncated, {**info, "lane": self.lane}
+
+
+class _OwnLane:
+    """A ``tolman evaluate`` policy that knows the lane it was built for and records what it is given."""
+
+    def __init__(self, lane: int) -> None:
+        self.lane = lane
+        self.seeds: list[int] = []
+        self.calls = 0
+        self.foreign: list[int] = []
+
+    def reset(self, seed: int) -> None:
+        self.seeds.append(seed)
+
+    def act(self, obs: Any, info: dict[str, Any]) -> int:
+        self.calls += 1
+        if info["lane"] != self.lane:
+            self.foreign.append(info["lane"])
+        return 0
+
+
+@pytest.mark.parametrize("version", [2, 1])
+def test_lane_actor_gives_each_lane_its_own_policy(tmp_path: Path, version: int) -> None:
+    """24 episodes: version 2, 12 lanes of 2 (lanes finish after 35, 45 or 70 steps); version 1, 4 lanes of 6
+    (every lane 150 steps, so nothing is compacted there). Each policy gets only its own lane's rows, the lane's
+    seeds, and (version 2) only while its lane runs."""
+    from tolman.agents.evaluate.policies import LaneActor
+
+    evaluator = _fake_evaluator(tmp_path, episodes=24, version=version)
+    lanes = evaluator.protocol.lanes
+    policies = [_OwnLane(i) for i in range(lanes)]
+    try:
+        venv = evaluator.venv
+        venv.envs = [_LaneTag(env, i) for i, env in enumerate(venv.envs)]
+        episodes = evaluator.run(LaneActor(policies, venv.action_space, evaluator.seed, "test"))
+    finally:
+        evaluator.close()
+    per_lane = len(episodes) // lanes
+    assert [p.foreign for p in policies] == [[]] * lanes
+    assert [p.seeds for p in policies] == [[evaluator.seed + i + lanes * k for k in range(per_lane)]
+                                           for i in range(lanes)]
+    steps = {0: 5, 1: 30, 2: 40}
+    if version == 2:
+        assert lanes == 12
+        assert [p.calls for p in policies] == [steps[i % 3] + steps[(i + 1) % 3] for i in range(lanes)]
+    else:
+        assert lanes == 4 and [p.calls for p in policies] == [2 * 75] * 4
+
+
 # ----------------------------------------------------------------------------------------------- the bench
 def test_bench_eval_times_the_old_and_the_new_protocol(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     from tolman.cli import main as cli_main
 
     out = tmp_path / "eval.csv"
     assert cli_main(["bench", "eval", "--episode-limit", "5", "--rounds", "1", "--setups", "v1-all", "v1-skip", "v2",
-                     "--csv", str(out)]) == 0
+                     "v2-full", "--csv", str(out)]) == 0
     rows = {r["setup"]: r for r in csv.DictReader(out.open())}
-    assert list(rows) == ["v1-all", "v1-skip", "v2"]
+    assert list(rows) == ["v1-all", "v1-skip", "v2", "v2-full"]
     # An untrained agent's 12 episodes all run to the limit: 60 env steps each way, in 3 x 5 forwards of 4 lanes
-    # or 5 of 12.
-    assert {s: (r["lanes"], r["env_steps"], r["forwards"]) for s, r in rows.items()} == {
-        "v1-all": ("4", "60", "15"), "v1-skip": ("4", "60", "15"), "v2": ("12", "60", "5")}
+    # or 5 of 12, 60 rows (its lanes all finish together, so compacting leaves nothing out).
+    assert {s: (r["lanes"], r["env_steps"], r["forwards"], r["rows_forwarded"]) for s, r in rows.items()} == {
+        "v1-all": ("4", "60", "15", "60"), "v1-skip": ("4", "60", "15", "60"), "v2": ("12", "60", "5", "60"),
+        "v2-full": ("12", "60", "5", "60")}
     assert rows["v1-skip"]["same_episodes"] == "True" and rows["v1-all"]["speedup"] == "1.0"
     assert all(float(r["ms_per_eval"]) > 0 for r in rows.values())
-    assert "v2" in capsys.readouterr().out.splitlines()[-1]
+    assert "v2-full" in capsys.readouterr().out.splitlines()[-1]
     assert cli_main(["bench", "eval", "--setups", "v3", "--csv", str(out)]) == 2
-    assert "--setups must name some of v1-all, v1-skip, v2" in capsys.readouterr().err
+    assert "--setups must name some of v1-all, v1-skip, v2, v2-full" in capsys.readouterr().err
 
 
 def test_bench_eval_takes_a_saved_model(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

@@ -192,7 +192,7 @@ def add_bench_eval_parser(subparsers: Any) -> None:
     # No choices= here: the names live in tolman.agents.bench.evaluation, which imports torch; it checks them.
     parser.add_argument("--setups", nargs="+", default=["v1-all", "v2"],
                         help="what to time, the first the baseline: v1-all, v1-skip (4 lanes, finished ones "
-                             "skipped), v2 (default: v1-all v2)")
+                             "skipped), v2, v2-full (12 lanes, finished ones forwarded still) (default: v1-all v2)")
     parser.add_argument("--rounds", type=int, default=2, help="alternation rounds (default 2)")
     parser.add_argument("--model", type=Path, default=None,
                         help="a checkpoint (RUN_DIR/checkpoints/step_N.zip of a run of --recipe) instead of an "

@@ -10,12 +10,15 @@ each setup of :data:`EVAL_SETUPS`:
   evaluation ran before;
 * ``v1-skip``: version 1 with finished lanes no longer stepped: the very same episodes (checked), fewer env steps
   where the lanes' episodes differ in length;
-* ``v2``: version 2, all episodes side by side (the mazes' 12 as 12 lanes of 1), finished lanes not stepped: one
-  policy forward serves 12 envs instead of 4.
+* ``v2``: version 2, all episodes side by side (the mazes' 12 as 12 lanes of 1), finished lanes neither stepped
+  nor forwarded: one policy forward serves up to 12 envs instead of 4, and only the lanes still running;
+* ``v2-full``: version 2 with every lane's row in every forward (a finished lane's last observation again), as
+  version 2 ran before it forwarded only the running lanes: the cost of the finished lanes' rows.
 
 The setups alternate over ``rounds`` so that drifts of a shared machine hit all of them. Each row gives the ms of
-the evaluation, the env steps actually stepped (counted at each env's ``step``), the policy forwards and the ms
-spent in them, and its speed-up against the round's first setup.
+the evaluation, the env steps actually stepped (counted at each env's ``step``), the policy forwards, the rows
+they forwarded (every lane's in version 1; in ``v2`` the sum of the episodes' lengths) and the ms spent in them,
+and its speed-up against the round's first setup.
 """
 
 from __future__ import annotations
@@ -37,8 +40,10 @@ from tolman.agents.train.recipes import load_recipe
 
 __all__ = ["EVAL_SETUPS", "EvalCost", "measure_evaluations"]
 
-#: label -> (protocol version, skip finished lanes); the first is the baseline of every ratio.
-EVAL_SETUPS: dict[str, tuple[int, bool]] = {"v1-all": (1, False), "v1-skip": (1, True), "v2": (2, True)}
+#: label -> (protocol version, skip finished lanes, forward only the running lanes); the first is the baseline
+#: of every ratio.
+EVAL_SETUPS: dict[str, tuple[int, bool, bool]] = {
+    "v1-all": (1, False, False), "v1-skip": (1, True, False), "v2": (2, True, True), "v2-full": (2, True, False)}
 
 
 @dataclass
@@ -53,7 +58,8 @@ class EvalCost:
     episodes: int
     episode_limit: int
     env_steps: int  # env.step calls, every lane counted
-    forwards: int  # policy forwards (one per venv step, all lanes batched)
+    forwards: int  # policy forwards (one per venv step)
+    rows_forwarded: int  # observations in them: every lane's per forward, or (v2) the running lanes' only
     ms_per_eval: float
     ms_in_forward: float
     ms_per_forward: float
@@ -74,18 +80,20 @@ class _CountSteps(gym.Wrapper):
 
 
 class _TimedActor(ModelActor):
-    """The trainer's actor, counting and timing its forwards."""
+    """The trainer's actor, counting and timing its forwards and the rows they forward."""
 
     def __init__(self, model: Any, deterministic: bool) -> None:
         super().__init__(model, deterministic)
         self.forwards = 0
+        self.rows = 0
         self.seconds = 0.0
 
-    def act(self, obs: Any, episode_start: np.ndarray, infos: Any) -> Any:
+    def act(self, obs: Any, episode_start: np.ndarray, infos: Any, lanes: np.ndarray | None = None) -> Any:
         t0 = time.perf_counter()
-        actions = super().act(obs, episode_start, infos)
+        actions = super().act(obs, episode_start, infos, lanes=lanes)
         self.seconds += time.perf_counter() - t0
         self.forwards += 1
+        self.rows += len(episode_start)
         return actions
 
 
@@ -168,8 +176,8 @@ def measure_evaluations(env_id: str, recipe_name: str, *, setups: list[str], epi
                 rows.append(row)
                 if progress:
                     print(f"  round {round_index} {label:>8}: {row.ms_per_eval:10.1f} ms per evaluation, "
-                          f"{row.env_steps} env steps, {row.forwards} forwards of {row.lanes} "
-                          f"({row.ms_in_forward:.1f} ms in them)", flush=True)
+                          f"{row.env_steps} env steps, {row.forwards} forwards of {row.lanes} lanes, "
+                          f"{row.rows_forwarded} rows ({row.ms_in_forward:.1f} ms in them)", flush=True)
     finally:
         torch.set_num_threads(threads)
         for evaluator in evaluators.values():
@@ -179,17 +187,18 @@ def measure_evaluations(env_id: str, recipe_name: str, *, setups: list[str], epi
 
 def _measure_one(env_id: str, label: str, evaluator: HeldOutEvaluator, model: Any, deterministic: bool,
                  round_index: int, seed: int) -> tuple[EvalCost, list[dict[str, Any]]]:
-    version, skip = EVAL_SETUPS[label]
+    version, skip, compact = EVAL_SETUPS[label]
     actor = _TimedActor(model, deterministic)
     for env in evaluator.venv.envs:  # type: ignore[attr-defined]
         env.steps = 0
     torch.manual_seed(seed)  # the same sampled actions in every setup of a round
     t0 = time.perf_counter()
-    episodes = evaluator.run(actor, skip_finished=skip)
+    episodes = evaluator.run(actor, skip_finished=skip, compact=compact)
     seconds = time.perf_counter() - t0
     protocol = evaluator.protocol
     row = EvalCost(env_id, label, round_index, version, protocol.lanes, protocol.episodes, protocol.episode_limit,
                    sum(env.steps for env in evaluator.venv.envs), actor.forwards,  # type: ignore[attr-defined]
+                   actor.rows,
                    round(seconds * 1e3, 1), round(actor.seconds * 1e3, 1),
                    round(actor.seconds * 1e3 / max(actor.forwards, 1), 3))
     return row, episodes

@@ -20,10 +20,12 @@ A policy is any object with two methods::
 (:class:`~tolman.agents.train.evaluation.EvalProtocol`) with the trainer's episode seeding; ``tolman evaluate``
 builds one policy object per lane, so a recurrent policy keeps its state in ``self``. ``reset(seed)`` is called
 before each episode's first ``act``, with ``seed = eval_seed + lane + lanes * k`` for the lane's ``k``-th
-episode (distinct for every episode of an evaluation, the same at every evaluation). ``obs`` is the env's own
-observation (an ``HxWx3`` uint8 frame in the mazes; a dict for dict spaces) and ``info`` the env's info: the
-reset's at an episode's first step, else the previous step's. The info of the tolman envs holds privileged state
-(``agent_pos``, ``goal_pos``); a policy that reads it is not solving the benchmark's task, so say so in its label.
+episode (distinct for every episode of an evaluation, the same at every evaluation); from protocol version 2 on, a
+lane's policy is called only while its lane has episodes to run (version 1 calls it to the end of the slowest lane,
+with its last observation again, and drops its actions). ``obs`` is the env's own observation (an ``HxWx3`` uint8
+frame in the mazes; a dict for dict spaces) and ``info`` the env's info: the reset's at an episode's first step,
+else the previous step's. The info of the tolman envs holds privileged state (``agent_pos``, ``goal_pos``); a
+policy that reads it is not solving the benchmark's task, so say so in its label.
 
 Anything wrong with a policy (a module that does not import, no ``act``, an action outside the action space, an
 exception inside ``act``) is a one-line ``ValueError`` that names ``--policy``.
@@ -108,19 +110,24 @@ class LaneActor:
         self.spec = spec
         self._episodes = [0] * len(self.policies)
 
-    def act(self, obs: Any, episode_start: np.ndarray, infos: Sequence[dict[str, Any]]) -> np.ndarray:
-        lanes = len(self.policies)
+    def act(self, obs: Any, episode_start: np.ndarray, infos: Sequence[dict[str, Any]],
+            lanes: np.ndarray | None = None) -> np.ndarray:
+        """One action per row of ``obs``; row ``r`` is lane ``lanes[r]``'s (None: row ``i`` is lane ``i``), so each
+        lane's episodes go to its own policy object and get the lane's seeds, whichever lanes are still running."""
+        n = len(self.policies)
+        ids = range(n) if lanes is None else [int(i) for i in lanes]
         actions = []
-        for i, policy in enumerate(self.policies):
-            if episode_start[i]:
-                seed = self.seed + i + lanes * self._episodes[i]
+        for row, i in enumerate(ids):
+            policy = self.policies[i]
+            if episode_start[row]:
+                seed = self.seed + i + n * self._episodes[i]
                 self._episodes[i] += 1
                 try:
                     policy.reset(seed)
                 except Exception as exc:
                     raise _fail(self.spec, f"reset({seed}) raised {one_line(exc)}") from exc
             try:
-                action = policy.act(_lane(obs, i), dict(infos[i]))
+                action = policy.act(_lane(obs, row), dict(infos[row]))
             except Exception as exc:
                 raise _fail(self.spec, f"act() raised {one_line(exc)}") from exc
             if not _valid_action(self.action_space, action):

@@ -15,9 +15,11 @@ env ended it is *unfinished*; it counts as a failure at the env's full limit, as
 :func:`run_episodes` steps only the lanes that still have episodes to run, so the env steps are the sum of the
 episodes' lengths (not ``lanes ×`` the longest lane's), and protocol version 2 (:data:`EVAL_PROTOCOL_VERSION`)
 runs all the episodes of an evaluation side by side (up to 12 lanes), so one forward serves up to 12 envs instead
-of 4: a forward costs nearly the same for 12 observations as for 4 (``tolman bench eval``). Version 1, that of
-every run started before it, ran 4 lanes; a resumed run keeps the version its manifest records
-(:func:`run_protocol_version`), so one ``eval.csv`` never mixes two.
+of 4: a forward costs nearly the same for 12 observations as for 4 (``tolman bench eval``). Version 2 also forwards
+only the lanes still running (``compact``), so the lane of one long episode no longer drags the finished lanes'
+rows through every forward; :class:`ModelActor` keeps the recurrent state per lane. Version 1, that of every run
+started before it, ran 4 lanes, every lane's row in every forward; a resumed run keeps the version its manifest
+records (:func:`run_protocol_version`), so one ``eval.csv`` never mixes two.
 
 **Metrics** (per goal; :func:`eval_rows`), all on the unshaped task reward:
 
@@ -34,6 +36,7 @@ every run started before it, ran 4 lanes; a resumed run keeps the version its ma
 
 from __future__ import annotations
 
+import inspect
 import math
 import sys
 from collections import Counter
@@ -220,28 +223,66 @@ def _lanes(episodes: int, per_goal: bool, version: int) -> tuple[int, int]:
 class Actor(Protocol):
     """What an evaluation runs: one batched decision per venv step.
 
-    ``act`` gets the venv's observations, which lanes start a new episode with them, and each lane's latest info
-    (its reset info at an episode's start, else the info of the step that led to the observation); it returns
-    one action per lane. Recurrent state is the actor's own.
+    ``act`` gets the observations of the lanes it is to act for, one row per lane, which of them start a new
+    episode with it, and each lane's latest info (its reset info at an episode's start, else the info of the step
+    that led to the observation); it returns one action per row. Recurrent state is the actor's own.
+
+    ``lanes`` says which lanes the rows are for (ascending lane indices): protocol version 2 forwards only the
+    lanes that still have episodes to run (:func:`run_episodes`' ``compact``), so a lane's state must be kept per
+    lane and left alone while it has no row. None: one row per lane, in lane order. An actor whose ``act`` takes
+    no ``lanes`` parameter (an actor of one's own written before it) still works: it gets every lane's row at every
+    step, a finished lane's last observation again, as in version 1.
     """
 
-    def act(self, obs: Any, episode_start: np.ndarray, infos: Sequence[dict[str, Any]]) -> Any: ...
+    def act(self, obs: Any, episode_start: np.ndarray, infos: Sequence[dict[str, Any]],
+            lanes: np.ndarray | None = None) -> Any: ...
 
 
 class ModelActor:
     """An SB3 model (``model.predict``) as an :class:`Actor`; its recurrent state is carried between steps and
     reset by ``episode_start``, as ``RecurrentPPO.predict`` expects. A feed-forward model (SB3's ``PPO``) takes the
-    same call and returns ``None`` as its state, so one actor serves both."""
+    same call and returns ``None`` as its state, so one actor serves both.
+
+    The state is kept for every lane (``RecurrentPPO``'s tuple of ``(n_layers, lanes, hidden)`` arrays): a call for
+    some ``lanes`` predicts from their rows of it and writes back only those rows, so the state of a lane without a
+    row (finished, in a compact evaluation) stays as it was.
+    """
 
     def __init__(self, model: Any, deterministic: bool = False) -> None:
         self.model = model
         self.deterministic = bool(deterministic)
         self.state: Any = None
 
-    def act(self, obs: Any, episode_start: np.ndarray, infos: Sequence[dict[str, Any]]) -> Any:
-        actions, self.state = self.model.predict(obs, state=self.state, episode_start=episode_start,
-                                                 deterministic=self.deterministic)
+    def act(self, obs: Any, episode_start: np.ndarray, infos: Sequence[dict[str, Any]],
+            lanes: np.ndarray | None = None) -> Any:
+        if lanes is None:  # every lane in order: the call of version 1, kept exactly as it was
+            actions, self.state = self.model.predict(obs, state=self.state, episode_start=episode_start,
+                                                     deterministic=self.deterministic)
+            return actions
+        rows = np.asarray(lanes, dtype=np.intp)
+        # No state yet: predict gives these rows zeros, what a lane that has never been forwarded has.
+        state = None if self.state is None else tuple(s[:, rows] for s in self.state)
+        actions, state = self.model.predict(obs, state=state, episode_start=episode_start,
+                                            deterministic=self.deterministic)
+        if state is not None:  # None: a feed-forward model
+            self.state = _write_rows(self.state, state, rows)
         return actions
+
+
+def _write_rows(full: tuple[np.ndarray, ...] | None, rows_state: tuple[np.ndarray, ...],
+                rows: np.ndarray) -> tuple[np.ndarray, ...]:
+    """``full`` (one recurrent state per lane along axis 1; None: none yet) with ``rows``' states set to
+    ``rows_state``'s; a lane it does not hold yet is added as zeros, the state of a lane never forwarded."""
+    width = int(rows.max()) + 1
+    parts = []
+    for i, part in enumerate(rows_state):
+        have = part[:, :0] if full is None else full[i]
+        if have.shape[1] < width:
+            pad = np.zeros((have.shape[0], width - have.shape[1], *have.shape[2:]), dtype=have.dtype)
+            have = np.concatenate([have, pad], axis=1)
+        have[:, rows] = part
+        parts.append(have)
+    return tuple(parts)
 
 
 def evaluate(
@@ -268,6 +309,7 @@ def run_episodes(
     cut_at: int | None = None,
     reset_options: Sequence[dict[str, Any]] | None = None,
     skip_finished: bool = True,
+    compact: bool = False,
 ) -> list[dict[str, Any]]:
     """Run ``episodes`` episodes (rounded up to a multiple of ``venv.num_envs``) of ``actor`` on ``venv``.
 
@@ -281,11 +323,18 @@ def run_episodes(
 
     Cost: a lane (env) that has run its episodes is not stepped again where the venv is a ``DummyVecEnv``, whose
     envs step one by one (:func:`_step_lanes`; any other VecEnv steps all lanes until the slowest is done), so
-    the call costs the sum of its episodes' lengths in env steps, at most ``episodes ×`` the venv's limit. The
-    actor still gets one observation per lane: a finished lane's last one again, with ``episode_start`` False,
-    and its action is dropped. So the batch keeps its size, sampled actions draw the same random numbers as when
-    every lane was stepped, and each episode is the one it was then. ``skip_finished=False`` steps every lane
-    until the slowest is done, as evaluations did before (``tolman bench eval`` times both).
+    the call costs the sum of its episodes' lengths in env steps, at most ``episodes ×`` the venv's limit.
+    ``skip_finished=False`` steps every lane until the slowest is done, as evaluations did before (``tolman bench
+    eval`` times both).
+
+    What the actor gets: ``compact=False`` (protocol version 1), one observation per lane at every step, a finished
+    lane's last one again with ``episode_start`` False, its action dropped. So the batch keeps its size, sampled
+    actions draw the same random numbers as when every lane was stepped, and each episode is the one it was then.
+    ``compact=True`` (version 2): only the running lanes' rows, with ``lanes=`` their indices (:class:`Actor`), so
+    the forwards cost the sum of the episodes' lengths in rows too; an actor whose ``act`` takes no ``lanes`` gets
+    the full batch as with ``compact=False``. Sampled actions then draw per running row, so a lane's episode after
+    another lane finished is not the one of the full batch (it is where the actor's randomness is its lanes' own).
+    A finished lane that the venv still steps (not a plain ``DummyVecEnv``) repeats its last action.
     """
     n = venv.num_envs
     per_env = max(1, math.ceil(episodes / n))
@@ -302,8 +351,17 @@ def run_episodes(
     lengths = np.zeros(n, dtype=int)
     results: list[dict[str, Any]] = []
     alone = skip_finished and _steps_lanes_alone(venv)
+    by_lane = compact and _takes_lanes(actor)
+    actions: Any = None
     while (running := done_count < per_env).any():
-        actions = actor.act(obs, starts, last_infos)
+        if by_lane and not running.all():  # never the first step (every lane runs then): actions holds every lane's
+            rows = np.flatnonzero(running)
+            # A finished lane keeps its last action, for a venv that steps it anyway.
+            actions[rows] = actor.act(_rows_of(obs, rows), starts[rows], [last_infos[i] for i in rows], lanes=rows)
+        else:
+            actions = actor.act(obs, starts, last_infos)
+            if by_lane:  # written into by the compact calls: a copy, not the actor's own buffer
+                actions = np.array(actions)
         if alone:
             obs, dones, infos = _step_lanes(venv, actions, running, last=done_count == per_env - 1)
         else:
@@ -330,6 +388,25 @@ def run_episodes(
         # A finished lane starts nothing: the actor keeps its state, and its actions are dropped.
         starts = np.asarray(dones, dtype=bool) & (done_count < per_env)
     return results
+
+
+def _takes_lanes(actor: Actor) -> bool:
+    """Whether ``actor.act`` takes ``lanes`` (by name): else it is given the full batch (:class:`Actor`)."""
+    try:
+        param = inspect.signature(actor.act).parameters.get("lanes")
+    except (TypeError, ValueError):  # a callable without a signature: assume the old interface
+        return False
+    return param is not None and param.kind in (inspect.Parameter.POSITIONAL_OR_KEYWORD,
+                                                inspect.Parameter.KEYWORD_ONLY)
+
+
+def _rows_of(obs: Any, rows: np.ndarray) -> Any:
+    """The batch ``obs`` (an array, or SB3's dict or tuple of arrays for dict and tuple spaces) at ``rows``."""
+    if isinstance(obs, dict):
+        return {k: v[rows] for k, v in obs.items()}
+    if isinstance(obs, tuple):
+        return tuple(v[rows] for v in obs)
+    return obs[rows]
 
 
 def _steps_lanes_alone(venv: VecEnv) -> bool:
@@ -510,17 +587,21 @@ class HeldOutEvaluator:
         through :meth:`evaluate`."""
         return eval_rows(step, self.split, self.run(actor), self.held_out_goal, self.protocol)
 
-    def run(self, actor: Actor, *, skip_finished: bool = True) -> list[dict[str, Any]]:
+    def run(self, actor: Actor, *, skip_finished: bool = True, compact: bool | None = None) -> list[dict[str, Any]]:
         """The episodes of one evaluation of ``actor`` (:func:`run_episodes`' dicts), each goal of a per-goal
         split given equal episodes. ``skip_finished=False``: every lane stepped to the end (``tolman bench eval``).
+        ``compact``: forward only the running lanes (:func:`run_episodes`); None: the protocol's way, from version
+        2 on (version 1's episodes need the full batch). The trainer and ``tolman evaluate`` both take the default.
 
         :raises ValueError: a per-goal split whose env did not give the goals equal episodes (it ignores the reset
             option :data:`EVAL_GOAL_OFFSET`).
         """
         limits = self.protocol
         cut_at = limits.episode_limit if limits.episode_limit < limits.max_episode_steps else None
+        if compact is None:
+            compact = self.protocol.version >= 2
         results = run_episodes(actor, self._eval_venv(), self.episodes, seed=self.seed, cut_at=cut_at,
-                               reset_options=self._reset_options(), skip_finished=skip_finished)
+                               reset_options=self._reset_options(), skip_finished=skip_finished, compact=compact)
         self._check_goals(results)
         return results
 
