@@ -16,8 +16,20 @@
 #   a policy that touches nothing with entropy 0.01; the rooms take lr 5e-4 with entropy 0.03 (below).
 # * torch runs one thread in rollouts and 1 or all cores in updates (`threads`, the default of every recipe).
 
-# Sections are env families (each MazeSpec's `family`): `maze` = CrossMaze and Playroom, `room` = the rooms.
-# A section named by an env id would take precedence over its family's; `"*"` is the fallback for any other family.
+# Sections are env families (each MazeSpec's `family`): `maze` = CrossMaze, Playroom and the classic tests, `room` =
+# the rooms. A section named by an env id would take precedence over its family's; `"*"` is the fallback for any
+# other family.
+#
+# The maze section's exploration settings (results/tuning-maze/README.md, candidates A-H, 3+ seeds each, CrossMaze
+# goal 2 held out, 250k steps):
+# * gae_lambda 0.99, the paper code's value (this file had 0.95): with gamma 0.99 and lambda 0.95 credit reaches
+#   back 20-100 steps, while a random walk's hitting times are thousands.
+# * ent_coef 0 (the paper's 0.005): in a rollout without reward the entropy bonus is the one gradient with a
+#   consistent sign, and Adam scales it to full learning-rate steps however small its coefficient; starved runs
+#   drifted back to a uniform walk (entropy to ln 3) and stopped reaching the goals.
+# * action_prior [0.7, 0.15, 0.15]: the untrained policy goes forward with probability 0.7 (the action head's bias;
+#   tolman.agents.learners.action_prior); such a walk reaches a trained goal within 5,000 steps in 0.83 of
+#   episodes, a uniform one in 0.29. Every maze-family env has Discrete(3) forward / left / right.
 maze: &maze
   algo: RecurrentPPO
   policy: CnnLstmPolicy
@@ -26,8 +38,8 @@ maze: &maze
   n_epochs: 4
   learning_rate: 3.0e-4
   gamma: 0.99
-  gae_lambda: 0.95
-  ent_coef: 0.005
+  gae_lambda: 0.99
+  ent_coef: 0.0
   vf_coef: 0.5
   policy_kwargs: &compact
     features_extractor_class: tolman.agents.learners.networks:CompactCNN
@@ -44,6 +56,7 @@ maze: &maze
   env_kwargs: {obs_width: 57, obs_height: 32}
   eval: {episodes: 12, deterministic: false}
   rnd: {coef: 0.5}
+  action_prior: [0.7, 0.15, 0.15]
 
 # Rooms. Measured on RoomSeen (docs/training.md, "Learning per step" and "Re-tuning the default"):
 # * minibatch (see the header). With sb3-contrib's contiguous batches of 128 or 256 (lr 2.5e-4 or 3e-4, entropy
@@ -100,3 +113,4 @@ vector:
 # settings, which fit any image-observation TolmanEnv.
 "*":
   <<: *maze
+  action_prior: null  # a maze of one's own may have other actions: its untrained policy starts uniform
