@@ -1,0 +1,103 @@
+# The default recipe before issue 23's maze change (dd9f3f4): the laptop grid (results/laptop) and tuning candidates' baseline ran with it. --recipe results/tuning-maze/recipes/default-before.yaml reproduces them.
+# tolman's CPU-efficient recipe: the same learner (sb3-contrib's RecurrentPPO, as SequencePPO: only its minibatches
+# differ) made cheap per step.
+#
+# Why each change (measured with `tolman bench train` and on RoomSeen, see docs/training.md):
+# * CompactCNN (16-32 filters, 128 features) instead of NatureCNN (32-64-64, 512): the conv stack and its dense
+#   layer are most of a forward/backward pass on a CPU.
+# * Actor and critic LSTMs of 128 (sb3-contrib's default: two of 256).
+# * 8 envs (the CPU count is the trainer's default): a policy forward costs about the same for 2 or 8 envs, so
+#   8 envs of 128 steps give the same 1024-step rollout as the paper's 2 x 512 at a fraction of the time.
+# * Minibatches of whole sequences, shuffled (`minibatch`, SequencePPO): each epoch deals the rollout's 32-step
+#   chunks (each from its stored LSTM state) at random into 4 minibatches, for 4 epochs: 16 gradient steps per
+#   rollout. sb3-contrib's own minibatches are contiguous env-major slices (one env's few episodes), which
+#   collapsed learning on RoomSeen, so the previous default took the whole rollout as one batch for 8 epochs
+#   (8 gradient steps); this one learns as well per step at about 0.4x the wall time (docs/training.md, "Re-tuning the
+#   default": 3 seeds each). More aggressive updates (8 minibatches of 16-step chunks, or lr 5e-4) collapsed to
+#   a policy that touches nothing with entropy 0.01; the rooms take lr 5e-4 with entropy 0.03 (below).
+# * torch runs one thread in rollouts and 1 or all cores in updates (`threads`, the default of every recipe).
+
+# Sections are env families (each MazeSpec's `family`): `maze` = CrossMaze and Playroom, `room` = the rooms.
+# A section named by an env id would take precedence over its family's; `"*"` is the fallback for any other family.
+maze: &maze
+  algo: RecurrentPPO
+  policy: CnnLstmPolicy
+  n_steps: 128
+  minibatch: &chunks {sequences: chunks, length: 32, count: 4}
+  n_epochs: 4
+  learning_rate: 3.0e-4
+  gamma: 0.99
+  gae_lambda: 0.95
+  ent_coef: 0.005
+  vf_coef: 0.5
+  policy_kwargs: &compact
+    features_extractor_class: tolman.agents.learners.networks:CompactCNN
+    features_extractor_kwargs: {features_dim: 128, convs: [[16, 5, 2], [32, 3, 2]]}
+    lstm_hidden_size: 128
+    # A critic LSTM of its own: sb3-contrib's shared_lstm detaches the value head from the LSTM (and the CNN), which
+    # left a linear critic on frozen-for-it features and stalled learning on RoomSeen.
+    shared_lstm: false
+    enable_critic_lstm: true
+    net_arch: []
+  n_envs: 8
+  # Half the paper's 114x64 frame: rendering and the conv stack cost a quarter; a goal cake 6 m away is still
+  # ~2 px tall.
+  env_kwargs: {obs_width: 57, obs_height: 32}
+  eval: {episodes: 12, deterministic: false}
+  rnd: {coef: 0.5}
+
+# Rooms. Measured on RoomSeen (docs/training.md, "Learning per step" and "Re-tuning the default"):
+# * minibatch (see the header). With sb3-contrib's contiguous batches of 128 or 256 (lr 2.5e-4 or 3e-4, entropy
+#   0.01-0.05, with or without reward normalisation or a separate critic CNN) the policy collapsed within 30-50k
+#   steps to touching nothing (success 0); shuffled 32-step chunks in 4 minibatches do not.
+# * lr 5e-4 and entropy 0.03 (3 seeds: held-out success at 150k 0.47 / 0.45 / 0.35, against lr 2.5e-4 and
+#   entropy 0.01's 0.28 / 0.20 / 0.30). lr 5e-4 with entropy 0.01 collapsed (entropy fell to 0.3 of ln 3 = 1.1,
+#   success 0); entropy 0.03 at lr 2.5e-4 learned no faster, and one of its 3 seeds collapsed.
+# * gamma 0.99, gae_lambda 0.95 (SB3's Atari settings) with one 64-unit layer per head.
+#   The paper's optimiser settings (lr 7e-5, gamma 1.0, entropy 0.1) did not collapse but had not learned by 100k.
+room: &room
+  algo: RecurrentPPO
+  policy: MultiInputLstmPolicy
+  n_steps: 128
+  minibatch: *chunks
+  n_epochs: 4
+  learning_rate: 5.0e-4
+  gamma: 0.99
+  gae_lambda: 0.95
+  ent_coef: 0.03
+  vf_coef: 0.5
+  policy_kwargs:
+    <<: *compact
+    features_extractor_kwargs: {features_dim: 128, convs: [[16, 5, 2], [32, 3, 2], [32, 3, 2]]}
+    net_arch: [64]
+  n_envs: 8
+  eval: {episodes: 40, deterministic: false}
+  # RND (schedule rnd), docs/training.md "RND on the rooms": coef 5 and 0.5 without the terminal bootstrap (recipes.py)
+  # collapsed to touching nothing (held-out success 0-0.075, 2 seeds each); 0.5 with it: 0.325 / 0.325.
+  rnd: {coef: 0.5}
+
+# Any Gymnasium env without a tolman spec whose observations are a flat Box (recipes.py: the `vector` section),
+# trained with --potential (tolman.wrappers.RewardSchedule): LunarLander-v3, Testbed/MiniGrid-v0, CartPole-v1.
+# SB3's feed-forward PPO with two 64-unit layers, after RL Zoo's LunarLander PPO (gae_lambda 0.98, 4 epochs,
+# entropy 0.01) at this file's 8 envs; gamma 0.99 is also the shaping's. In-process envs: an MLP env step costs
+# microseconds, less than a worker round trip. Not tuned (docs/training.md, "Any Gymnasium env").
+vector:
+  algo: PPO
+  policy: MlpPolicy
+  n_steps: 256
+  batch_size: 256
+  n_epochs: 4
+  learning_rate: 3.0e-4
+  gamma: 0.99
+  gae_lambda: 0.98
+  ent_coef: 0.01
+  vf_coef: 0.5
+  policy_kwargs: {net_arch: [64, 64]}
+  n_envs: 8
+  eval: {episodes: 20, deterministic: false}
+  vec_env: {kind: dummy}
+
+# Fallback for a family this file does not know (e.g. a user maze registered with its own family): the maze
+# settings, which fit any image-observation TolmanEnv.
+"*":
+  <<: *maze
