@@ -66,6 +66,8 @@ METRICS: dict[str, Metric] = {
     "goal_arrivals": Metric("diagnostics/goal_arrivals", None, "training goal arrivals so far", False),
     "shaping_nonzero": Metric("diagnostics/shaping_nonzero", None, "fraction of steps with non-zero shaping", True),
     "explained_variance": Metric("train/explained_variance", None, "explained variance of the critic", False),
+    # SB3 logs -entropy: a starved run's drift back to a uniform walk shows as a fall to -ln 3 = -1.099 (3 actions).
+    "entropy_loss": Metric("train/entropy_loss", None, "entropy loss (minus the policy's entropy)", False),
     # The latent maze's errors per trial (its episode_metrics), per training episode.
     "blind_alley_entries": Metric("diagnostics/blind_alley_entries", None, "blind-alley entries per episode", False),
 }
@@ -236,7 +238,12 @@ def plot_curves(runs: Sequence[RunCurves], out: Path, title: str | None = None, 
         for ref_metric, ref_source, label, value in references:
             if ref_metric == metric and ref_source in (None, source):
                 ax.axhline(value, color="0.35", linestyle="--", linewidth=1.2, label=label)
-        where = "training episodes (unshaped), last 100" if source == "train" else f"held-out eval, goal '{goal}'"
+        if source == "eval":
+            where = f"held-out eval, goal '{goal}'"
+        elif str(METRICS[metric].train_column).startswith("rollout/"):
+            where = "training episodes (unshaped), last 100"
+        else:  # a learner or trainer diagnostic, logged once per rollout
+            where = "training, per rollout"
         ax.set_title(where, fontsize=10)
         ax.set_ylabel(METRICS[metric].label)
         ax.set_xlabel("env steps")
