@@ -1,0 +1,21 @@
+# Tolman's classic tests (issue 24) at a laptop budget: each task under Only Sparse, Only Dense and S2D-C1, 3 seeds;
+# the latent maze also under Blodgett's groups (no reward until T = 50k, then sparse; never rewarded).
+# 150k steps: the cross maze's dense runs learn its trained goals by 75-100k at 0.25 m steps (results/tuning-maze),
+# and these mazes take 0.5 m steps (docs/classic.md, "Episode limits"). The choice probe runs on each final
+# checkpoint of the detour and shortcut trials (probes/choice.csv -> map_choice_rate in the leaderboard).
+description: "Detour, Shortcut x {sparse, dense, s2d-c1}; LatentMaze x {sparse, none>sparse@50k, none, s2d-c1}; seeds 0-2, 150k"
+wall_time: "about 15 min per trial on one core (estimated from the cross maze's 250k trials); 30 trials"
+recipe: default
+cpus_per_trial: 1
+grid:
+  - envs: [Tolman/Detour-v0, Tolman/Shortcut-v0]
+    schedules: [sparse, dense, s2d-c1]
+    seeds: 0-2
+    steps: 150k
+    train: {eval_every: 25k}
+    probes: [choice]
+  - envs: [Tolman/LatentMaze-v0]
+    schedules: [sparse, "none>sparse@50k", none, s2d-c1]
+    seeds: 0-2
+    steps: 150k
+    train: {eval_every: 25k}
