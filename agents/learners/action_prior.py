@@ -5,8 +5,8 @@ untrained policy acts uniformly at random whatever it sees. ``action_prior`` set
 the given probabilities (centred), leaving the weights alone, so the untrained policy acts with those
 probabilities instead and learning starts from there. Why it matters in the cross maze: a uniform walk over
 forward / left / right reaches a trained goal within 5,000 steps in 0.29 of episodes, a walk that goes forward
-with probability 0.7 in 0.83 (24 episodes each, ``scripts/forward_walk.py``; results/tuning-maze/README.md), so a reward-starved learner sees
-several times as many goal arrivals per rollout.
+with probability 0.7 in 0.83 (24 episodes each, ``scripts/forward_walk.py``; results/tuning-maze/README.md), so
+a reward-starved learner sees several times as many goal arrivals per rollout.
 """
 
 from __future__ import annotations
