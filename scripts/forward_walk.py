@@ -10,32 +10,45 @@ goal 2 held out (so the training goals 0 and 1), the env's own motion model, one
 from __future__ import annotations
 
 import argparse
+from collections.abc import Iterator
 
 import gymnasium as gym
 import numpy as np
 
 import tolman  # noqa: F401  (registers the Tolman/* ids)
+from tolman.bench import random_walk
+
+
+class _Actions:
+    """Up to ``limit`` actions, each drawn when the walk asks for it, so a walk that ends early draws no more
+    (``random_walk`` takes a sequence: it iterates, and reads ``len`` only when no step ended the walk)."""
+
+    def __init__(self, rng: np.random.Generator, p_forward: float, limit: int) -> None:
+        self.rng, self.p_forward, self.limit = rng, p_forward, limit
+
+    def __len__(self) -> int:
+        return self.limit
+
+    def __iter__(self) -> Iterator[int]:
+        for _ in range(self.limit):
+            yield 0 if self.rng.random() < self.p_forward else int(self.rng.integers(1, 3))
 
 
 def walk_success(p_forward: float, episodes: int, limit: int = 5000, tight: int = 500) -> tuple[float, float, float]:
-    """(success within ``limit``, success within ``tight``, median length capped at ``limit``) over ``episodes``."""
+    """(success within ``limit``, success within ``tight``, median length capped at ``limit``) over ``episodes``,
+    each walked with :func:`tolman.bench.random_walk` (the env's motion and task, without rendering)."""
     env = gym.make("Tolman/CrossMaze-v0", held_out_goal=2, obs_width=16, obs_height=16)
     rng = np.random.default_rng(0)
-    lengths, wins = [], []
+    walks = []
     try:
         for episode in range(episodes):
             env.reset(seed=episode)
-            steps, terminated, truncated = 0, False, False
-            while steps < limit and not (terminated or truncated):
-                action = 0 if rng.random() < p_forward else int(rng.integers(1, 3))
-                _, _, terminated, truncated, _ = env.step(action)
-                steps += 1
-            lengths.append(steps)
-            wins.append(bool(terminated))
+            walks.append(random_walk(env, _Actions(rng, p_forward, limit)))
     finally:
         env.close()
-    lengths_a, wins_a = np.array(lengths), np.array(wins)
-    return float(wins_a.mean()), float((wins_a & (lengths_a <= tight)).mean()), float(np.median(lengths_a))
+    lengths = np.array([length for length, _ in walks])
+    wins = np.array([success for _, success in walks])
+    return float(wins.mean()), float((wins & (lengths <= tight)).mean()), float(np.median(lengths))
 
 
 def main() -> None:
