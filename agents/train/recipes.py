@@ -21,7 +21,9 @@ code; ``--recipe PATH.yaml`` takes any file of the same shape. A section holds
   by default: updates on 1 thread or all cores, whichever is faster; see :mod:`tolman.agents.train.threads`),
   ``vec_env`` (the training vector env, ``{kind: shared, workers: auto}`` by default; see
   :func:`tolman.agents.train.envs.make_vec_env`), ``action_prior`` (optional: the untrained policy's action
-  probabilities by action index, e.g. ``[0.7, 0.15, 0.15]``; see :mod:`tolman.agents.learners.action_prior`).
+  probabilities by action index, e.g. ``[0.7, 0.15, 0.15]``; see :mod:`tolman.agents.learners.action_prior`),
+  ``entropy_floor`` (optional, nats: the entropy bonus pays only below it, ``ent_coef * mean(min(H, floor))``, and
+  needs ``ent_coef > 0``; see :mod:`tolman.agents.learners.entropy_floor`).
 
 A section is looked up by the env's id, then by its spec's ``family`` (``maze``, ``room``; see
 :class:`tolman.spec.MazeSpec`), then, for an env without a tolman spec whose observation space is a flat ``Box``
@@ -53,7 +55,7 @@ _ALGOS = ("RecurrentPPO", "PPO")
 #: The section for an env without a tolman spec whose observations are a flat (non-image) ``Box``.
 VECTOR_SECTION = "vector"
 _TOLMAN_KEYS = ("algo", "policy", "policy_kwargs", "env_kwargs", "eval", "rnd", "n_envs", "normalize", "minibatch",
-                "threads", "vec_env", "action_prior")
+                "threads", "vec_env", "action_prior", "entropy_floor")
 #: ``batch_size`` value meaning "the whole rollout" (n_steps x n_envs).
 ROLLOUT_BATCH = "rollout"
 _NORMALIZE_KEYS = {"norm_obs": False, "norm_reward": True, "clip_reward": 10.0}
@@ -103,6 +105,8 @@ class Recipe:
         "in_process": bool}``; see :meth:`vec_env_workers`.
     :ivar action_prior: the untrained policy's action probabilities (by action index), or None for SB3's uniform
         start; see :mod:`tolman.agents.learners.action_prior`.
+    :ivar entropy_floor: nats below which the entropy bonus pays (above it, no entropy gradient), or None for
+        PPO's own bonus; see :mod:`tolman.agents.learners.entropy_floor`.
     :ivar source: the YAML file the section came from.
     :ivar section: the section's key in that file (the env id, its family, or ``"*"``).
     """
@@ -122,6 +126,7 @@ class Recipe:
     threads: dict[str, Any] = field(default_factory=lambda: dict(_THREADS_KEYS))
     vec_env: dict[str, Any] = field(default_factory=lambda: dict(_VEC_ENV_KEYS))
     action_prior: tuple[float, ...] | None = None
+    entropy_floor: float | None = None
     source: str = ""
     section: str = ""
 
@@ -207,6 +212,7 @@ class Recipe:
             "threads": dict(self.threads),
             "vec_env": dict(self.vec_env),
             "action_prior": list(self.action_prior) if self.action_prior is not None else None,
+            "entropy_floor": self.entropy_floor,
         }
 
 
@@ -372,6 +378,14 @@ def load_recipe(name_or_path: str, env_id: str, observation_space: Any = None) -
         from tolman.agents.learners.action_prior import parse_action_prior
 
         action_prior = parse_action_prior(action_prior, f"{where}: action_prior")
+    entropy_floor = section.get("entropy_floor")
+    if entropy_floor is not None:
+        from tolman.agents.learners.entropy_floor import parse_entropy_floor
+
+        entropy_floor = parse_entropy_floor(entropy_floor, f"{where}: entropy_floor")
+        ent_coef = hyperparams.get("ent_coef", _learner_defaults(algo)["ent_coef"])
+        if isinstance(ent_coef, bool) or not isinstance(ent_coef, int | float) or ent_coef <= 0:
+            raise ValueError(f"{where}: entropy_floor needs ent_coef > 0 (the bonus it bounds), got {ent_coef!r}")
     recipe = Recipe(
         name=name_or_path,
         env_id=env_id,
@@ -389,6 +403,7 @@ def load_recipe(name_or_path: str, env_id: str, observation_space: Any = None) -
         threads=threads,
         vec_env=vec_env,
         action_prior=action_prior,
+        entropy_floor=entropy_floor,
         source=str(path),
         section=str(section_name),
     )

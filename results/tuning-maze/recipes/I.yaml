@@ -1,0 +1,41 @@
+# I: candidate H with a one-sided entropy bonus, ent_coef 0.01 paid only below entropy_floor 0.5 nats (per state): H committed to one arm in 3 of 8 runs (goal 1 straight ahead learned, goal 0 never again), with nothing to make it try the other arm; the forward prior's 0.82 nats is above the floor, so the bonus leaves it alone (Adam undid it under F's two-sided bonus)
+maze:
+  algo: RecurrentPPO
+  policy: CnnLstmPolicy
+  n_steps: 128
+  minibatch:
+    sequences: chunks
+    length: 32
+    count: 4
+  n_epochs: 4
+  learning_rate: 0.0003
+  gamma: 0.99
+  gae_lambda: 0.99
+  ent_coef: 0.01
+  entropy_floor: 0.5
+  vf_coef: 0.5
+  policy_kwargs:
+    features_extractor_class: tolman.agents.networks:CompactCNN
+    features_extractor_kwargs:
+      features_dim: 128
+      convs:
+      - - 16
+        - 5
+        - 2
+      - - 32
+        - 3
+        - 2
+    lstm_hidden_size: 128
+    shared_lstm: false
+    enable_critic_lstm: true
+    net_arch: []
+  n_envs: 8
+  env_kwargs:
+    obs_width: 57
+    obs_height: 32
+  eval:
+    episodes: 12
+    deterministic: false
+  rnd:
+    coef: 0.5
+  action_prior: [0.7, 0.15, 0.15]
