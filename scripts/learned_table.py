@@ -50,7 +50,8 @@ def summarise(run_dir: Path, metric: str, threshold: float) -> dict[str, object]
     first = next((int(r["step"]) for r in trained if float(r[metric]) >= threshold), None)
     recipe = Path(str(manifest["recipe"].get("name", ""))).stem
     return {"run": run_dir.name, "recipe": recipe, "schedule": manifest["config"]["schedule"],
-            "seed": manifest["config"]["seed"], "held_out": held_out, "final": float(trained[-1][metric]), "per_goal": per_goal,
+            "seed": manifest["config"]["seed"], "held_out": held_out,
+            "final": float(trained[-1][metric]), "per_goal": per_goal,
             "first": first, "last_step": int(final_step), "learned": float(trained[-1][metric]) >= threshold,
             "status": manifest.get("status", "")}
 
