@@ -70,7 +70,7 @@ def main() -> None:
     parser.add_argument("--threshold", type=float, default=0.75, help="learned at or above (default: 0.75)")
     args = parser.parse_args()
     rows = [summarise(d, args.metric, args.threshold) for d in run_dirs(args.dirs)]
-    print("| recipe | schedule | held out | seed | final (trained goals) | per goal | first ≥ "
+    print("| recipe | schedule | held out | seed | final (trained goals) | per trained goal | first ≥ "
           f"{args.threshold:g} | learned |")
     print("|---|---|---|---|---|---|---|---|")
     for r in rows:

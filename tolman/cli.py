@@ -20,6 +20,7 @@ SUBCOMMANDS: tuple[tuple[str, str], ...] = (
     ("tolman.probes.cli", "add_probe_parser"),
     ("tolman.agents.sweep.cli", "add_sweep_parser"),
     ("tolman.agents.leaderboard.cli", "add_leaderboard_parser"),
+    ("tolman.agents.leaderboard.power", "add_power_parser"),
 )
 
 
