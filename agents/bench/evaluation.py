@@ -105,7 +105,7 @@ def _untrained_model(env_id: str, recipe_name: str, kwargs: dict[str, Any], seed
     probe.close()
     n_envs = int(recipe.n_envs or cpu_count())
     venv = DummyVecEnv([lambda: ZeroCostEnv(obs_space, act_space, 100) for _ in range(n_envs)])
-    model = recipe.algo_class()(recipe.policy, venv, seed=seed, device="cpu", verbose=0,
+    model = recipe.algo_class()(recipe.learner_policy(), venv, seed=seed, device="cpu", verbose=0,
                                 policy_kwargs=recipe.resolved_policy_kwargs(), **recipe.learner_kwargs(n_envs))
     venv.close()
     return model

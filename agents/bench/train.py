@@ -234,7 +234,7 @@ def measure_train_speed(
         if RND in variant.split("+"):  # apply_variant has validated the parts
             venv = RNDRewardWrapper(venv, seed=seed, **dict(recipe.rnd))
             hooks.append(RNDCallback(venv))
-        model = recipe.algo_class()(recipe.policy, venv, seed=seed, device="cpu", verbose=0,
+        model = recipe.algo_class()(recipe.learner_policy(), venv, seed=seed, device="cpu", verbose=0,
                                     policy_kwargs=recipe.resolved_policy_kwargs(), **learner_kwargs)
         rollout = model.n_steps * n
         timed = max(1, -(-steps // rollout)) * rollout

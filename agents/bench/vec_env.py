@@ -94,7 +94,7 @@ def measure_forward(env_id: str, recipe_name: str, n_envs: int, repeats: int, se
     threads = torch.get_num_threads()
     torch.set_num_threads(1)
     try:
-        model = recipe.algo_class()(recipe.policy, venv, seed=seed, device="cpu", verbose=0,
+        model = recipe.algo_class()(recipe.learner_policy(), venv, seed=seed, device="cpu", verbose=0,
                                     policy_kwargs=recipe.resolved_policy_kwargs(), **recipe.learner_kwargs(n_envs))
         batch: Any = {k: np.stack([obs_space[k].sample() for _ in range(n_envs)]) for k in obs_space.spaces} \
             if isinstance(obs_space, gym.spaces.Dict) else np.stack([obs_space.sample() for _ in range(n_envs)])

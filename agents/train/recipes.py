@@ -23,7 +23,9 @@ code; ``--recipe PATH.yaml`` takes any file of the same shape. A section holds
   :func:`tolman.agents.train.envs.make_vec_env`), ``action_prior`` (optional: the untrained policy's action
   probabilities by action index, e.g. ``[0.7, 0.15, 0.15]``; see :mod:`tolman.agents.learners.action_prior`),
   ``entropy_floor`` (optional, nats: the entropy bonus pays only below it, ``ent_coef * mean(min(H, floor))``, and
-  needs ``ent_coef > 0``; see :mod:`tolman.agents.learners.entropy_floor`).
+  needs ``ent_coef > 0``; see :mod:`tolman.agents.learners.entropy_floor`), ``action_floor`` (optional: the uniform
+  share mixed into a discrete policy, e.g. ``0.1``, so that every action keeps a probability of at least
+  ``0.1 / n``; the policy becomes its ``Floor*`` class, see :mod:`tolman.agents.learners.action_floor`).
 
 A section is looked up by the env's id, then by its spec's ``family`` (``maze``, ``room``; see
 :class:`tolman.spec.MazeSpec`), then, for an env without a tolman spec whose observation space is a flat ``Box``
@@ -55,7 +57,8 @@ _ALGOS = ("RecurrentPPO", "PPO")
 #: The section for an env without a tolman spec whose observations are a flat (non-image) ``Box``.
 VECTOR_SECTION = "vector"
 _TOLMAN_KEYS = ("algo", "policy", "policy_kwargs", "env_kwargs", "eval", "rnd", "n_envs", "normalize", "minibatch",
-                "threads", "vec_env", "action_prior", "entropy_floor")
+                "threads", "vec_env", "action_prior", "entropy_floor",
+                "action_floor")
 #: ``batch_size`` value meaning "the whole rollout" (n_steps x n_envs).
 ROLLOUT_BATCH = "rollout"
 _NORMALIZE_KEYS = {"norm_obs": False, "norm_reward": True, "clip_reward": 10.0}
@@ -107,6 +110,8 @@ class Recipe:
         start; see :mod:`tolman.agents.learners.action_prior`.
     :ivar entropy_floor: nats below which the entropy bonus pays (above it, no entropy gradient), or None for
         PPO's own bonus; see :mod:`tolman.agents.learners.entropy_floor`.
+    :ivar action_floor: the uniform share mixed into the policy's action distribution, or None for none; see
+        :meth:`learner_policy` and :mod:`tolman.agents.learners.action_floor`.
     :ivar source: the YAML file the section came from.
     :ivar section: the section's key in that file (the env id, its family, or ``"*"``).
     """
@@ -127,6 +132,7 @@ class Recipe:
     vec_env: dict[str, Any] = field(default_factory=lambda: dict(_VEC_ENV_KEYS))
     action_prior: tuple[float, ...] | None = None
     entropy_floor: float | None = None
+    action_floor: float | None = None
     source: str = ""
     section: str = ""
 
@@ -188,9 +194,22 @@ class Recipe:
         workers = self.vec_env["workers"]
         return None if workers == "auto" else int(workers)
 
+    def learner_policy(self) -> str | type:
+        """The learner's ``policy`` argument: the recipe's policy name, or its ``Floor*`` class under
+        ``action_floor`` (whose :meth:`resolved_policy_kwargs` then carry the floor)."""
+        if self.action_floor is None:
+            return self.policy
+        from tolman.agents.learners.action_floor import floored_policy_class
+
+        return floored_policy_class(self.policy)
+
     def resolved_policy_kwargs(self) -> dict[str, Any]:
-        """``policy_kwargs`` with every ``*_class`` string replaced by the class it names."""
-        return _resolve_classes(copy.deepcopy(self.policy_kwargs))
+        """``policy_kwargs`` with every ``*_class`` string replaced by the class it names (and ``action_floor``
+        added when the recipe sets it: a keyword of the ``Floor*`` policy, saved with the model)."""
+        kwargs = _resolve_classes(copy.deepcopy(self.policy_kwargs))
+        if self.action_floor is not None:
+            kwargs["action_floor"] = self.action_floor
+        return kwargs
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready form for the run manifest."""
@@ -213,6 +232,7 @@ class Recipe:
             "vec_env": dict(self.vec_env),
             "action_prior": list(self.action_prior) if self.action_prior is not None else None,
             "entropy_floor": self.entropy_floor,
+            "action_floor": self.action_floor,
         }
 
 
@@ -386,6 +406,15 @@ def load_recipe(name_or_path: str, env_id: str, observation_space: Any = None) -
         ent_coef = hyperparams.get("ent_coef", _learner_defaults(algo)["ent_coef"])
         if isinstance(ent_coef, bool) or not isinstance(ent_coef, int | float) or ent_coef <= 0:
             raise ValueError(f"{where}: entropy_floor needs ent_coef > 0 (the bonus it bounds), got {ent_coef!r}")
+    action_floor = section.get("action_floor")
+    if action_floor is not None:
+        from tolman.agents.learners.action_floor import floored_policy_class, parse_action_floor
+
+        action_floor = parse_action_floor(action_floor, f"{where}: action_floor")
+        try:
+            floored_policy_class(str(section["policy"]))
+        except ValueError as exc:
+            raise ValueError(f"{where}: {exc}") from None
     recipe = Recipe(
         name=name_or_path,
         env_id=env_id,
@@ -404,6 +433,7 @@ def load_recipe(name_or_path: str, env_id: str, observation_space: Any = None) -
         vec_env=vec_env,
         action_prior=action_prior,
         entropy_floor=entropy_floor,
+        action_floor=action_floor,
         source=str(path),
         section=str(section_name),
     )
