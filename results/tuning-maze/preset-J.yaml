@@ -12,7 +12,13 @@ grid:
   - envs:
       - {id: Tolman/CrossMaze-v0, kwargs: {held_out_goal: 2}}
     schedules: [dense]
-    seeds: [4, 0]
+    seeds: [4]
+    steps: 250k
+    train: {eval_every: 25k}
+  - envs:
+      - {id: Tolman/CrossMaze-v0, kwargs: {held_out_goal: 2}}
+    schedules: [dense]
+    seeds: [0]
     steps: 250k
     train: {eval_every: 25k}
   - envs:
