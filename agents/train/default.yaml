@@ -24,9 +24,13 @@
 # goal 2 held out, 250k steps):
 # * gae_lambda 0.99, the paper code's value (this file had 0.95): with gamma 0.99 and lambda 0.95 credit reaches
 #   back 20-100 steps, while a random walk's hitting times are thousands.
-# * ent_coef 0 (the paper's 0.005): in a rollout without reward the entropy bonus is the one gradient with a
-#   consistent sign, and Adam scales it to full learning-rate steps however small its coefficient; starved runs
-#   drifted back to a uniform walk (entropy to ln 3) and stopped reaching the goals.
+# * ent_coef 0.01 paid only below entropy_floor 0.5 nats, per state (candidate I; the paper's bonus is 0.005 on every
+#   state): in a rollout without reward a two-sided bonus is the one gradient with a consistent sign, and Adam scales
+#   it to full learning-rate steps however small its coefficient, so starved runs drifted back to a uniform walk
+#   (entropy to ln 3) and stopped reaching the goals. The one-sided bonus leaves the prior's 0.82 nats alone;
+#   without any bonus (candidate H) 3 of 8 runs ended near-deterministic on one arm; I learned both arms at the two
+#   seeds where H ended on one (and at a third). The playroom is not learned reliably by H, I or J (action_floor 0.1)
+#   yet: results/tuning-maze/README.md, "The playroom".
 # * action_prior [0.7, 0.15, 0.15]: the untrained policy goes forward with probability 0.7 (the action head's bias;
 #   tolman.agents.learners.action_prior); such a walk reaches a trained goal within 5,000 steps in 0.83 of
 #   episodes, a uniform one in 0.29. Every maze-family env has Discrete(3) forward / left / right.
@@ -39,7 +43,8 @@ maze: &maze
   learning_rate: 3.0e-4
   gamma: 0.99
   gae_lambda: 0.99
-  ent_coef: 0.0
+  ent_coef: 0.01
+  entropy_floor: 0.5
   vf_coef: 0.5
   policy_kwargs: &compact
     features_extractor_class: tolman.agents.learners.networks:CompactCNN
