@@ -28,9 +28,9 @@
 #   state): in a rollout without reward a two-sided bonus is the one gradient with a consistent sign, and Adam scales
 #   it to full learning-rate steps however small its coefficient, so starved runs drifted back to a uniform walk
 #   (entropy to ln 3) and stopped reaching the goals. The one-sided bonus leaves the prior's 0.82 nats alone;
-#   without any bonus (candidate H) 3 of 8 runs ended near-deterministic on one arm; I learned both arms at the two
-#   seeds where H ended on one (and at a third). The playroom is not learned reliably by H, I or J (action_floor 0.1)
-#   yet: results/tuning-maze/README.md, "The playroom".
+#   without any bonus (candidate H) 3 of 8 runs ended near-deterministic on one arm; I learned both arms at those
+#   three seeds and at two more (5 of 5). The playroom is not learned reliably by H, I or J (action_floor 0.1) yet:
+#   results/tuning-maze/README.md, "The playroom".
 # * action_prior [0.7, 0.15, 0.15]: the untrained policy goes forward with probability 0.7 (the action head's bias;
 #   tolman.agents.learners.action_prior); such a walk reaches a trained goal within 5,000 steps in 0.83 of
 #   episodes, a uniform one in 0.29. Every maze-family env has Discrete(3) forward / left / right.
