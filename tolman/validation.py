@@ -9,7 +9,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["json_object", "output_dir", "output_file", "positive_int"]
+__all__ = ["discrete_action_count", "json_object", "output_dir", "output_file", "positive_int"]
 
 
 def positive_int(name: str, value: Any, *, allow_zero: bool = False, maximum: int | None = None) -> int:
@@ -24,6 +24,15 @@ def positive_int(name: str, value: Any, *, allow_zero: bool = False, maximum: in
     if maximum is not None and value > maximum:
         raise ValueError(f"{name} must be at most {maximum}, got {value!r}")
     return int(value)
+
+
+def discrete_action_count(action_space: Any) -> int | None:
+    """``n`` of a ``Discrete(n)`` action space (duck-typed: an ``n`` and a scalar ``shape``), None for any other
+    space: the one test behind every recipe key that only fits discrete policies."""
+    n = getattr(action_space, "n", None)
+    if n is None or getattr(action_space, "shape", None) != ():
+        return None
+    return int(n)
 
 
 def _first_existing_parent(path: Path) -> Path:

@@ -111,11 +111,13 @@ class PowerResult:
         return self.detected / self.sims
 
     def ci(self) -> tuple[float, float]:
-        """The Clopper–Pearson 95 % interval of :attr:`power` (its Monte-Carlo error)."""
-        from scipy.stats import binomtest
+        """The Clopper–Pearson 95 % interval of :attr:`power` (its Monte-Carlo error; the leaderboard's
+        :func:`~tolman.agents.leaderboard.tables.clopper_pearson`, to 6 decimals)."""
+        from tolman.agents.leaderboard.tables import clopper_pearson
 
-        ci = binomtest(self.detected, self.sims).proportion_ci(confidence_level=0.95, method="exact")
-        return float(ci.low), float(ci.high)
+        low, high = clopper_pearson(self.power, self.sims)
+        assert low is not None and high is not None  # detected <= sims, sims >= 1: always a whole count
+        return low, high
 
 
 # ---------------------------------------------------------------------------------------------------------------
@@ -207,28 +209,35 @@ def load_baseline(path: Path, schedule: str | None = None, env: str | None = Non
     return baseline
 
 
+def _comma_list(text: str, flag: str, convert: Callable[[str], Any], what: str, example: str) -> list[Any]:
+    """The comma-separated items of ``text``, each through ``convert`` (which raises a ValueError naming
+    ``flag``), duplicates dropped, order kept; :raises ValueError: no item at all."""
+    out: list[Any] = []
+    for item in (text or "").split(","):
+        item = item.strip()
+        if item and (value := convert(item)) not in out:
+            out.append(value)
+    if not out:
+        raise ValueError(f"{flag}: give at least one {what}, e.g. {example}")
+    return out
+
+
 def parse_seeds(text: str, flag: str = "--seeds") -> list[int]:
     """``"5,10,15,20"`` -> ``[5, 10, 15, 20]`` (duplicates dropped, order kept).
 
     Raises:
         ValueError: naming ``flag``: empty, not an int, or fewer than 2 seeds (one run per arm has no spread).
     """
-    out: list[int] = []
-    for item in (text or "").split(","):
-        item = item.strip()
-        if not item:
-            continue
+    def seeds(item: str) -> int:
         try:
             n = int(item)
         except ValueError:
             raise ValueError(f"{flag}: {item!r} is not a whole number of seeds") from None
         if n < 2:
             raise ValueError(f"{flag}: {n} seeds per arm is too few; give at least 2")
-        if n not in out:
-            out.append(n)
-    if not out:
-        raise ValueError(f"{flag}: give at least one number of seeds, e.g. 5,10,15,20")
-    return out
+        return n
+
+    return _comma_list(text, flag, seeds, "number of seeds", "5,10,15,20")
 
 
 def parse_effects(text: str, flag: str = "--effects") -> list[float]:
@@ -237,23 +246,17 @@ def parse_effects(text: str, flag: str = "--effects") -> list[float]:
     Raises:
         ValueError: naming ``flag``: empty, not a number, or not a finite number > 0.
     """
-    out: list[float] = []
-    for item in (text or "").split(","):
-        item = item.strip()
-        if not item:
-            continue
+    def effect(item: str) -> float:
         try:
-            effect = float(item)
+            value = float(item)
         except ValueError:
             raise ValueError(f"{flag}: {item!r} is not a number") from None
-        if not math.isfinite(effect) or effect <= 0:
+        if not math.isfinite(value) or value <= 0:
             raise ValueError(f"{flag}: {item} is not an acceleration factor > 0 (0.5: learns in half the steps; "
                              "1: no difference)")
-        if effect not in out:
-            out.append(effect)
-    if not out:
-        raise ValueError(f"{flag}: give at least one effect, e.g. 1,0.75,0.5,0.33")
-    return out
+        return value
+
+    return _comma_list(text, flag, effect, "effect", "1,0.75,0.5,0.33")
 
 
 # ---------------------------------------------------------------------------------------------------------------

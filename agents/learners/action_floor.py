@@ -31,6 +31,8 @@ from sb3_contrib.common.recurrent.policies import (
 from stable_baselines3.common.distributions import CategoricalDistribution
 from stable_baselines3.common.policies import ActorCriticCnnPolicy, ActorCriticPolicy, MultiInputActorCriticPolicy
 
+from tolman.validation import discrete_action_count
+
 __all__ = ["FloorCnnLstmPolicy", "FloorCnnPolicy", "FloorMlpLstmPolicy", "FloorMlpPolicy", "FloorMultiInputLstmPolicy",
            "FloorMultiInputPolicy", "check_action_floor", "floored_policy_class", "mix_logits", "parse_action_floor"]
 
@@ -48,7 +50,7 @@ def parse_action_floor(value: Any, where: str = "action_floor") -> float:
 
 def check_action_floor(action_space: Any) -> None:
     """:raises ValueError: ``action_space`` is not ``Discrete`` (the floor mixes a categorical distribution)."""
-    if getattr(action_space, "n", None) is None or getattr(action_space, "shape", None) != ():
+    if discrete_action_count(action_space) is None:
         raise ValueError(f"action_floor needs a Discrete action space, got {action_space}")
 
 

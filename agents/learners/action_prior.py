@@ -17,6 +17,8 @@ from typing import Any
 
 import torch
 
+from tolman.validation import discrete_action_count
+
 __all__ = ["apply_action_prior", "check_action_prior", "parse_action_prior"]
 
 _TOLERANCE = 1e-6
@@ -41,11 +43,11 @@ def parse_action_prior(value: Any, where: str = "action_prior") -> tuple[float, 
 
 def check_action_prior(action_space: Any, probs: Sequence[float]) -> None:
     """:raises ValueError: ``action_space`` is not ``Discrete`` or has a different number of actions than ``probs``."""
-    n = getattr(action_space, "n", None)
-    if n is None or getattr(action_space, "shape", None) != ():
+    n = discrete_action_count(action_space)
+    if n is None:
         raise ValueError(f"action_prior needs a Discrete action space, got {action_space}")
-    if len(probs) != int(n):
-        raise ValueError(f"action_prior has {len(probs)} probabilities but the action space has {int(n)} actions")
+    if len(probs) != n:
+        raise ValueError(f"action_prior has {len(probs)} probabilities but the action space has {n} actions")
 
 
 def apply_action_prior(policy: Any, probs: Sequence[float]) -> None:

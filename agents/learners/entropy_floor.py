@@ -24,6 +24,8 @@ from typing import Any
 
 import torch
 
+from tolman.validation import discrete_action_count
+
 __all__ = ["check_entropy_floor", "floored_entropy", "install_entropy_floor", "parse_entropy_floor"]
 
 
@@ -40,9 +42,9 @@ def parse_entropy_floor(value: Any, where: str = "entropy_floor") -> float:
 def check_entropy_floor(action_space: Any, floor: float) -> None:
     """:raises ValueError: ``action_space`` is ``Discrete(n)`` and ``floor >= ln n``, the largest entropy any policy
     over it has, so the floor would never bind and the bonus would be PPO's own: set ``entropy_floor: null``."""
-    n = getattr(action_space, "n", None)
-    if n is not None and getattr(action_space, "shape", None) == () and floor >= math.log(int(n)):
-        raise ValueError(f"entropy_floor {floor:g} is at least ln {int(n)} = {math.log(int(n)):.4g}, the largest "
+    n = discrete_action_count(action_space)
+    if n is not None and floor >= math.log(n):
+        raise ValueError(f"entropy_floor {floor:g} is at least ln {n} = {math.log(n):.4g}, the largest "
                          "entropy of a policy over this action space, so it never binds; use entropy_floor: null")
 
 
