@@ -3,7 +3,8 @@
 "Learned" is the issue's measure: ``success_tight`` (success within the tight limit, 500 steps in the cross maze)
 on the trained goals at the final evaluation at least 0.75. "First" is the step of the first evaluation at that
 level (steps-to-learn); a run that never got there is censored at its last evaluation, so the median over runs is
-the survival median ("> budget" when half the runs or more never learned). Per-goal figures show how a run that
+the Kaplan–Meier median, as in ``tolman leaderboard --survival-csv`` ("> budget" when half the runs or more never
+learned). Per-goal figures show how a run that
 did not learn failed: a run on one arm has 1.0 on one trained goal and 0 on the other.
 
     python scripts/learned_table.py results/tuning-maze/runs-H results/tuning-maze/runs-I
@@ -18,57 +19,41 @@ length); ``--goal`` picks the eval.csv goal group (``train``, the cross maze's t
 from __future__ import annotations
 
 import argparse
-import csv
-import json
-import statistics
 import sys
 from collections import defaultdict
 from pathlib import Path
 
-
-def run_dirs(paths: list[str]) -> list[Path]:
-    """Every folder with an eval.csv among ``paths`` and their direct subfolders, sorted."""
-    found: list[Path] = []
-    for raw in paths:
-        path = Path(raw)
-        if (path / "eval.csv").is_file():
-            found.append(path)
-        elif path.is_dir():
-            found.extend(sorted(p for p in path.iterdir() if (p / "eval.csv").is_file()))
-        else:
-            sys.exit(f"learned_table: {raw} is neither a run folder nor a folder of runs")
-    return found
+from tolman.agents.leaderboard.survival import km_median
+from tolman.agents.rundir.results import find_run_dirs, read_run
 
 
 def summarise(run_dir: Path, metric: str, threshold: float, goal: str = "train",
               at_most: bool = False) -> dict[str, object]:
-    """One run's row: final per-goal figures, first step at the threshold on the goal group, learned or not."""
-    rows = list(csv.DictReader((run_dir / "eval.csv").open()))
-    manifest = json.loads((run_dir / "manifest.json").read_text())
-    def met(value: str) -> bool:
-        return float(value) <= threshold if at_most else float(value) >= threshold
+    """One run's row (read with :func:`~tolman.agents.rundir.results.read_run`): final per-goal figures, first step
+    at the threshold on the goal group, learned or not."""
+    def met(value: float | None) -> bool:
+        return value is not None and (value <= threshold if at_most else value >= threshold)
 
-    trained = sorted((r for r in rows if r["goal"] == goal), key=lambda r: int(r["step"]))
-    if not trained:
-        sys.exit(f"learned_table: {run_dir} has no {goal!r} goal rows")
-    final_step = trained[-1]["step"]
-    held_out = str(manifest["env"]["kwargs"].get("held_out_goal", ""))
-    per_goal = {r["goal"]: float(r[metric]) for r in rows
-                if r["step"] == final_step and r["goal"].isdigit() and r["goal"] != held_out}
-    first = next((int(r["step"]) for r in trained if met(r[metric])), None)
-    recipe = Path(str(manifest["recipe"].get("name", ""))).stem
-    return {"run": run_dir.name, "recipe": recipe, "schedule": manifest["config"]["schedule"],
-            "seed": manifest["config"]["seed"], "held_out": held_out,
-            "final": float(trained[-1][metric]), "per_goal": per_goal,
-            "first": first, "last_step": int(final_step), "learned": met(trained[-1][metric]),
-            "status": manifest.get("status", "")}
+    run = read_run(run_dir, goal)
+    values = run.curve.values.get(metric)
+    if not run.curve.steps or values is None:
+        sys.exit(f"learned_table: {run_dir} has no {metric!r} evaluations of goal group {goal!r}")
+    held_out = str(run.manifest["env"]["kwargs"].get("held_out_goal", ""))
+    goals = {str(r) for r in range(3)} - {held_out} if held_out else set()
+    per_goal = {g: read_run(run_dir, g).final.get(metric) for g in sorted(goals)}
+    first = next((step for step, value in zip(run.curve.steps, values, strict=True) if met(value)), None)
+    return {"run": run_dir.name, "recipe": Path(str(run.manifest["recipe"].get("name", ""))).stem,
+            "schedule": run.manifest["config"]["schedule"], "seed": run.manifest["config"]["seed"],
+            "held_out": held_out, "final": values[-1], "per_goal": per_goal, "first": first,
+            "last_step": run.final_step, "learned": met(values[-1]), "status": run.status}
 
 
 def survival_median(rows: list[dict[str, object]]) -> str:
-    """Median first step with never-learned runs counted as later than any step ("> budget" if it falls there)."""
-    times = sorted((r["first"] if r["first"] is not None else float("inf")) for r in rows)  # type: ignore[misc]
-    median = statistics.median_low(times) if len(times) % 2 else statistics.median(times)
-    return "> budget" if median == float("inf") else f"{median:,.0f}"
+    """The Kaplan–Meier median of the first step (the leaderboard's ``km_median``: never-learned runs censored at
+    their last evaluation); "> budget" when half the runs or more never learned."""
+    median = km_median([{"time": r["first"] if r["first"] is not None else r["last_step"],
+                         "event": int(r["first"] is not None)} for r in rows])
+    return "> budget" if median is None else f"{median:,.0f}"
 
 
 def main() -> None:
@@ -83,12 +68,17 @@ def main() -> None:
     at_most = args.at_most is not None
     threshold = args.at_most if at_most else args.threshold
     cmp = "≤" if at_most else "≥"
-    rows = [summarise(d, args.metric, threshold, args.goal, at_most) for d in run_dirs(args.dirs)]
+    try:
+        dirs = find_run_dirs([Path(d) for d in args.dirs])
+    except ValueError as exc:
+        sys.exit(f"learned_table: {exc}")
+    rows = [summarise(d, args.metric, threshold, args.goal, at_most) for d in dirs]
     print(f"| recipe | schedule | held out | seed | final {args.metric} ({args.goal}) | per trained goal | first {cmp} "
           f"{threshold:g} | learned |")
     print("|---|---|---|---|---|---|---|---|")
     for r in rows:
-        goals = ", ".join(f"{g}: {v:.3f}" for g, v in sorted(r["per_goal"].items())) or "–"  # type: ignore[attr-defined]
+        goals = ", ".join(f"{g}: {v:.3f}" for g, v in sorted(r["per_goal"].items())  # type: ignore[attr-defined]
+                          if v is not None) or "–"
         first = f"{r['first']:,}" if r["first"] is not None else "never"
         status = "" if r["status"] == "complete" else f" ({r['status']}; last evaluation {r['last_step']:,})"
         value = float(r["final"])  # type: ignore[arg-type]
