@@ -25,7 +25,9 @@ code; ``--recipe PATH.yaml`` takes any file of the same shape. A section holds
   ``entropy_floor`` (optional, nats: the entropy bonus pays only below it, ``ent_coef * mean(min(H, floor))``, and
   needs ``ent_coef > 0``; see :mod:`tolman.agents.learners.entropy_floor`), ``action_floor`` (optional: the uniform
   share mixed into a discrete policy, e.g. ``0.1``, so that every action keeps a probability of at least
-  ``0.1 / n``; the policy becomes its ``Floor*`` class, see :mod:`tolman.agents.learners.action_floor`).
+  ``0.1 / n``; the policy becomes its ``Floor*`` class, see :mod:`tolman.agents.learners.action_floor`),
+  ``prior_kl`` (optional: the coefficient of a ``KL(pi || action_prior)`` penalty, uniform prior without an
+  ``action_prior``, e.g. ``0.03``; it needs ``ent_coef > 0``, see :mod:`tolman.agents.learners.prior_kl`).
 
 A section is looked up by the env's id, then by its spec's ``family`` (``maze``, ``room``; see
 :class:`tolman.spec.MazeSpec`), then, for an env without a tolman spec whose observation space is a flat ``Box``
@@ -58,7 +60,7 @@ _ALGOS = ("RecurrentPPO", "PPO")
 VECTOR_SECTION = "vector"
 _TOLMAN_KEYS = ("algo", "policy", "policy_kwargs", "env_kwargs", "eval", "rnd", "n_envs", "normalize", "minibatch",
                 "threads", "vec_env", "action_prior", "entropy_floor",
-                "action_floor")
+                "action_floor", "prior_kl")
 #: ``batch_size`` value meaning "the whole rollout" (n_steps x n_envs).
 ROLLOUT_BATCH = "rollout"
 _NORMALIZE_KEYS = {"norm_obs": False, "norm_reward": True, "clip_reward": 10.0}
@@ -112,6 +114,8 @@ class Recipe:
         PPO's own bonus; see :mod:`tolman.agents.learners.entropy_floor`.
     :ivar action_floor: the uniform share mixed into the policy's action distribution, or None for none; see
         :meth:`learner_policy` and :mod:`tolman.agents.learners.action_floor`.
+    :ivar prior_kl: the coefficient of the ``KL(pi || action_prior)`` penalty, or None for none; see
+        :mod:`tolman.agents.learners.prior_kl`.
     :ivar source: the YAML file the section came from.
     :ivar section: the section's key in that file (the env id, its family, or ``"*"``).
     """
@@ -133,6 +137,7 @@ class Recipe:
     action_prior: tuple[float, ...] | None = None
     entropy_floor: float | None = None
     action_floor: float | None = None
+    prior_kl: float | None = None
     source: str = ""
     section: str = ""
 
@@ -233,6 +238,7 @@ class Recipe:
             "action_prior": list(self.action_prior) if self.action_prior is not None else None,
             "entropy_floor": self.entropy_floor,
             "action_floor": self.action_floor,
+            "prior_kl": self.prior_kl,
         }
 
 
@@ -275,6 +281,13 @@ def _learner_params(algo: str) -> set[str]:
 def _learner_defaults(algo: str) -> dict[str, Any]:
     return {name: p.default for name, p in _learner_signature(algo).parameters.items()
             if p.default is not inspect.Parameter.empty}
+
+
+def _require_ent_coef(hyperparams: dict[str, Any], algo: str, key: str, why: str, where: str) -> None:
+    """:raises ValueError: the section's ``ent_coef`` (or the learner's default) is not > 0, which ``key`` needs."""
+    ent_coef = hyperparams.get("ent_coef", _learner_defaults(algo)["ent_coef"])
+    if isinstance(ent_coef, bool) or not isinstance(ent_coef, int | float) or ent_coef <= 0:
+        raise ValueError(f"{where}: {key} needs ent_coef > 0 ({why}), got {ent_coef!r}")
 
 
 def _resolve_threads(value: Any, name: str, allow_auto: bool = False) -> int | str:
@@ -403,9 +416,13 @@ def load_recipe(name_or_path: str, env_id: str, observation_space: Any = None) -
         from tolman.agents.learners.entropy_floor import parse_entropy_floor
 
         entropy_floor = parse_entropy_floor(entropy_floor, f"{where}: entropy_floor")
-        ent_coef = hyperparams.get("ent_coef", _learner_defaults(algo)["ent_coef"])
-        if isinstance(ent_coef, bool) or not isinstance(ent_coef, int | float) or ent_coef <= 0:
-            raise ValueError(f"{where}: entropy_floor needs ent_coef > 0 (the bonus it bounds), got {ent_coef!r}")
+        _require_ent_coef(hyperparams, algo, "entropy_floor", "the bonus it bounds", where)
+    prior_kl = section.get("prior_kl")
+    if prior_kl is not None:
+        from tolman.agents.learners.prior_kl import parse_prior_kl
+
+        prior_kl = parse_prior_kl(prior_kl, f"{where}: prior_kl")
+        _require_ent_coef(hyperparams, algo, "prior_kl", "the loss term it rides on", where)
     action_floor = section.get("action_floor")
     if action_floor is not None:
         from tolman.agents.learners.action_floor import floored_policy_class, parse_action_floor
@@ -434,6 +451,7 @@ def load_recipe(name_or_path: str, env_id: str, observation_space: Any = None) -
         action_prior=action_prior,
         entropy_floor=entropy_floor,
         action_floor=action_floor,
+        prior_kl=prior_kl,
         source=str(path),
         section=str(section_name),
     )

@@ -59,6 +59,7 @@ from stable_baselines3.common.vec_env import VecEnv, VecNormalize
 from tolman.agents.learners.action_floor import check_action_floor
 from tolman.agents.learners.action_prior import apply_action_prior, check_action_prior
 from tolman.agents.learners.entropy_floor import check_entropy_floor, install_entropy_floor
+from tolman.agents.learners.prior_kl import check_prior_kl, install_prior_kl
 from tolman.agents.learners.rnd import RNDCallback, RNDRewardWrapper
 from tolman.agents.rundir.checkpoints import Checkpoint, save_checkpoint
 from tolman.agents.rundir.files import atomic_write_json
@@ -307,6 +308,8 @@ def _build_model(run: _Run, venv: VecEnv, recipe: Recipe, ckpt: Checkpoint | Non
         run.last_checkpoint_step = ckpt.step
     if recipe.entropy_floor is not None:  # a live-policy patch, not saved: installed on fresh and resumed models
         install_entropy_floor(model.policy, recipe.entropy_floor)
+    if recipe.prior_kl is not None:  # the same kind of patch, on top of the floor
+        install_prior_kl(model.policy, recipe.prior_kl, float(model.ent_coef), recipe.action_prior)
     run.model = model
     return model
 
@@ -426,7 +429,8 @@ def train(config: TrainConfig, *, callbacks: Sequence[BaseCallback] = ()) -> Tra
                   else {**recipe.env_kwargs, **cfg.env_kwargs})
     check_env_builds(env_id, {**env_kwargs, "reward": schedule.stages[0]}, wrapper=wrapper,
                      modes=schedule.stages[1:], action_prior=recipe.action_prior,
-                     entropy_floor=recipe.entropy_floor, action_floor=recipe.action_floor)
+                     entropy_floor=recipe.entropy_floor, action_floor=recipe.action_floor,
+                     prior_kl=recipe.prior_kl)
     recipe.learner_kwargs(cfg.n_envs or recipe.n_envs or cpu_count())  # a minibatch.count that can't fit fails now
 
     with run_dir_lock(run_dir):  # one writer per RUN_DIR, from the first read of it to the last write
@@ -463,7 +467,8 @@ def _spec_less_observation_space(env_id: str, env_kwargs: dict[str, Any]) -> Any
 
 def check_env_builds(env_id: str, kwargs: dict[str, Any], *, wrapper: RewardWrapperSpec | None = None,
                      modes: Sequence[str] = (), action_prior: Sequence[float] | None = None,
-                     entropy_floor: float | None = None, action_floor: float | None = None) -> None:
+                     entropy_floor: float | None = None, action_floor: float | None = None,
+                     prior_kl: float | None = None) -> None:
     """Build one env with the final ``kwargs`` in this process and close it, before any file or worker exists.
 
     A kwarg the env rejects would otherwise surface as a ``ConnectionResetError`` from the workers, its real
@@ -471,13 +476,13 @@ def check_env_builds(env_id: str, kwargs: dict[str, Any], *, wrapper: RewardWrap
     (``--potential``) the env is built inside :class:`tolman.wrappers.RewardSchedule` and reset once, so Φ is
     called; every later stage's mode in ``modes`` is passed to ``set_reward`` (a mode the env does not take, such as
     FourObjects' ``goal`` on a maze, fails here, not at the switch). A recipe's ``action_prior`` must fit the
-    env's action space, its ``entropy_floor`` must be below the space's largest entropy, and an ``action_floor`` needs
-    a ``Discrete`` space.
+    env's action space, its ``entropy_floor`` must be below the space's largest entropy, and an ``action_floor`` or a
+    ``prior_kl`` needs a ``Discrete`` space.
 
     :raises ValueError: the env's own error (e.g. gym.make's ``TypeError`` for an unknown kwarg), or the
         potential's at the first reset (naming ``--potential``), or a mode ``set_reward`` rejects, or an
-        ``action_prior`` of the wrong length, an ``entropy_floor`` that never binds, or an ``action_floor`` on a
-        continuous space, on one line.
+        ``action_prior`` of the wrong length, an ``entropy_floor`` that never binds, or an ``action_floor`` or
+        ``prior_kl`` on a continuous space, on one line.
     """
     try:
         env = build_env(env_id, kwargs, wrapper)
@@ -490,6 +495,8 @@ def check_env_builds(env_id: str, kwargs: dict[str, Any], *, wrapper: RewardWrap
             check_entropy_floor(env.action_space, entropy_floor)
         if action_floor is not None:
             check_action_floor(env.action_space)
+        if prior_kl is not None:
+            check_prior_kl(env.action_space)
         if wrapper is not None:
             try:
                 env.reset(seed=0)
