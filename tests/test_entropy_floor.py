@@ -88,15 +88,16 @@ def test_the_bonus_pays_only_below_the_floor() -> None:
     env.close()
 
 
-class FloorSeen(BaseCallback):
-    """Records the live policy's floor at the start of each session."""
+class PolicyAttributeSeen(BaseCallback):
+    """Records one attribute of the live policy (None when absent) at the start of each session."""
 
-    def __init__(self) -> None:
+    def __init__(self, name: str) -> None:
         super().__init__()
-        self.floors: list[float | None] = []
+        self.name = name
+        self.seen: list[float | None] = []
 
     def _on_training_start(self) -> None:
-        self.floors.append(getattr(self.model.policy, "entropy_floor", None))
+        self.seen.append(getattr(self.model.policy, self.name, None))
 
     def _on_step(self) -> bool:
         return True
@@ -110,11 +111,11 @@ def test_fresh_and_resumed_runs_carry_the_floor_and_the_manifest_records_it(tmp_
     assert load_recipe(str(recipe), FAKE).entropy_floor == 0.5
     config = dict(env_id=FAKE, schedule="sparse", seed=0, steps=128, out=tmp_path / "run", recipe=str(recipe),
                   n_envs=2, vec_env="dummy", progress=False, eval_every=64, checkpoint_every=64)
-    seen = FloorSeen()
+    seen = PolicyAttributeSeen("entropy_floor")
     assert train(TrainConfig(**config), callbacks=[seen, StopAt(1)]).status == "interrupted"
     resumed = train(TrainConfig(**config, resume=True), callbacks=[seen])
     assert resumed.status == "complete"
-    assert seen.floors == [0.5, 0.5]
+    assert seen.seen == [0.5, 0.5]
     manifest = json.loads((tmp_path / "run" / "manifest.json").read_text())
     assert manifest["recipe"]["entropy_floor"] == 0.5
 

@@ -14,8 +14,7 @@ import pytest
 import torch
 from conftest import FAKE_LSTM_RECIPE
 from sb3_contrib import RecurrentPPO
-from stable_baselines3.common.callbacks import BaseCallback
-from test_entropy_floor import _bias_gradient
+from test_entropy_floor import PolicyAttributeSeen, _bias_gradient
 
 from tolman.agents.learners.action_prior import apply_action_prior
 from tolman.agents.learners.entropy_floor import install_entropy_floor
@@ -98,20 +97,6 @@ def test_installing_needs_a_bonus_and_a_prior_of_the_right_length() -> None:
     env.close()
 
 
-class PullSeen(BaseCallback):
-    """Records the live policy's KL coefficient at the start of each session."""
-
-    def __init__(self) -> None:
-        super().__init__()
-        self.coefs: list[float | None] = []
-
-    def _on_training_start(self) -> None:
-        self.coefs.append(getattr(self.model.policy, "prior_kl", None))
-
-    def _on_step(self) -> bool:
-        return True
-
-
 def test_fresh_and_resumed_runs_carry_the_pull_and_the_manifest_records_it(tmp_path: Path) -> None:
     from test_run_integrity import StopAt
 
@@ -120,10 +105,10 @@ def test_fresh_and_resumed_runs_carry_the_pull_and_the_manifest_records_it(tmp_p
     assert load_recipe(str(recipe), FAKE).prior_kl == 0.03
     config = dict(env_id=FAKE, schedule="sparse", seed=0, steps=128, out=tmp_path / "run", recipe=str(recipe),
                   n_envs=2, vec_env="dummy", progress=False, eval_every=64, checkpoint_every=64)
-    seen = PullSeen()
+    seen = PolicyAttributeSeen("prior_kl")
     assert train(TrainConfig(**config), callbacks=[seen, StopAt(1)]).status == "interrupted"
     assert train(TrainConfig(**config, resume=True), callbacks=[seen]).status == "complete"
-    assert seen.coefs == [0.03, 0.03]
+    assert seen.seen == [0.03, 0.03]
     manifest = json.loads((tmp_path / "run" / "manifest.json").read_text())
     assert manifest["recipe"]["prior_kl"] == 0.03
 

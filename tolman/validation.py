@@ -3,13 +3,15 @@
 from __future__ import annotations
 
 import json
+import math
 import os
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-__all__ = ["discrete_action_count", "json_object", "output_dir", "output_file", "positive_int"]
+__all__ = ["discrete_action_count", "is_finite_number", "json_object", "output_dir", "output_file", "positive_int",
+           "require_discrete"]
 
 
 def positive_int(name: str, value: Any, *, allow_zero: bool = False, maximum: int | None = None) -> int:
@@ -24,6 +26,11 @@ def positive_int(name: str, value: Any, *, allow_zero: bool = False, maximum: in
     if maximum is not None and value > maximum:
         raise ValueError(f"{name} must be at most {maximum}, got {value!r}")
     return int(value)
+
+
+def is_finite_number(value: Any) -> bool:
+    """Whether ``value`` is a finite int or float (a bool, a string or a list is not)."""
+    return not isinstance(value, bool) and isinstance(value, int | float) and math.isfinite(value)
 
 
 def discrete_action_count(action_space: Any) -> int | None:
@@ -88,3 +95,12 @@ def json_object(flag: str, text: str | None) -> dict[str, Any]:
     if not isinstance(value, dict):
         raise ValueError(f"{flag} must be a JSON object, got {text!r}")
     return value
+
+
+def require_discrete(key: str, action_space: Any, why: str) -> int:
+    """``n`` of a ``Discrete(n)`` ``action_space``; :raises ValueError: any other space, naming ``key`` and ``why``
+    it needs a discrete one."""
+    n = discrete_action_count(action_space)
+    if n is None:
+        raise ValueError(f"{key} needs a Discrete action space ({why}), got {action_space}")
+    return n

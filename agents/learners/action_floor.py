@@ -31,7 +31,7 @@ from sb3_contrib.common.recurrent.policies import (
 from stable_baselines3.common.distributions import CategoricalDistribution
 from stable_baselines3.common.policies import ActorCriticCnnPolicy, ActorCriticPolicy, MultiInputActorCriticPolicy
 
-from tolman.validation import discrete_action_count
+from tolman.validation import is_finite_number, require_discrete
 
 __all__ = ["FloorCnnLstmPolicy", "FloorCnnPolicy", "FloorMlpLstmPolicy", "FloorMlpPolicy", "FloorMultiInputLstmPolicy",
            "FloorMultiInputPolicy", "check_action_floor", "floored_policy_class", "mix_logits", "parse_action_floor"]
@@ -42,7 +42,7 @@ def parse_action_floor(value: Any, where: str = "action_floor") -> float:
 
     :raises ValueError: naming ``where``.
     """
-    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value) or not 0 < value < 1:
+    if not is_finite_number(value) or not 0 < value < 1:
         raise ValueError(f"{where} must be the uniform share mixed into the policy, a number in (0, 1) such as 0.1, "
                          f"got {value!r}")
     return float(value)
@@ -50,8 +50,7 @@ def parse_action_floor(value: Any, where: str = "action_floor") -> float:
 
 def check_action_floor(action_space: Any) -> None:
     """:raises ValueError: ``action_space`` is not ``Discrete`` (the floor mixes a categorical distribution)."""
-    if discrete_action_count(action_space) is None:
-        raise ValueError(f"action_floor needs a Discrete action space, got {action_space}")
+    require_discrete("action_floor", action_space, "the floor mixes a categorical distribution")
 
 
 def mix_logits(logits: torch.Tensor, floor: float) -> torch.Tensor:

@@ -24,7 +24,7 @@ from typing import Any
 
 import torch
 
-from tolman.validation import discrete_action_count
+from tolman.validation import discrete_action_count, is_finite_number
 
 __all__ = ["check_entropy_floor", "floored_entropy", "install_entropy_floor", "parse_entropy_floor"]
 
@@ -34,7 +34,7 @@ def parse_entropy_floor(value: Any, where: str = "entropy_floor") -> float:
 
     :raises ValueError: naming ``where``.
     """
-    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value) or value <= 0:
+    if not is_finite_number(value) or value <= 0:
         raise ValueError(f"{where} must be a number of nats > 0 (e.g. 0.5), got {value!r}")
     return float(value)
 

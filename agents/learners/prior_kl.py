@@ -22,13 +22,12 @@ fresh or resumed model from the run's recipe.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from typing import Any
 
 import torch
 
-from tolman.validation import discrete_action_count
+from tolman.validation import is_finite_number, require_discrete
 
 __all__ = ["check_prior_kl", "install_prior_kl", "parse_prior_kl", "prior_kl_divergence"]
 
@@ -38,7 +37,7 @@ def parse_prior_kl(value: Any, where: str = "prior_kl") -> float:
 
     :raises ValueError: naming ``where``.
     """
-    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value) or value <= 0:
+    if not is_finite_number(value) or value <= 0:
         raise ValueError(f"{where} must be a number > 0 (the coefficient on KL to the action prior, e.g. 0.03), "
                          f"got {value!r}")
     return float(value)
@@ -46,8 +45,7 @@ def parse_prior_kl(value: Any, where: str = "prior_kl") -> float:
 
 def check_prior_kl(action_space: Any) -> None:
     """:raises ValueError: ``action_space`` is not ``Discrete`` (the prior is a probability per action)."""
-    if discrete_action_count(action_space) is None:
-        raise ValueError(f"prior_kl needs a Discrete action space, got {action_space}")
+    require_discrete("prior_kl", action_space, "the prior is a probability per action")
 
 
 def prior_kl_divergence(log_probs: torch.Tensor, log_prior: torch.Tensor) -> torch.Tensor:
