@@ -20,7 +20,7 @@
 # the rooms. A section named by an env id would take precedence over its family's; `"*"` is the fallback for any
 # other family.
 #
-# The maze section's exploration settings (results/tuning-maze/README.md, candidates A-H, 3+ seeds each, CrossMaze
+# The maze section's exploration settings (results/tuning-maze/README.md, candidates A-K, 3+ seeds each, CrossMaze
 # goal 2 held out, 250k steps):
 # * gae_lambda 0.99, the paper code's value (this file had 0.95): with gamma 0.99 and lambda 0.95 credit reaches
 #   back 20-100 steps, while a random walk's hitting times are thousands.
@@ -34,6 +34,11 @@
 # * action_prior [0.7, 0.15, 0.15]: the untrained policy goes forward with probability 0.7 (the action head's bias;
 #   tolman.agents.learners.action_prior); such a walk reaches a trained goal within 5,000 steps in 0.83 of
 #   episodes, a uniform one in 0.29. Every maze-family env has Discrete(3) forward / left / right.
+# * prior_kl 0.03 (candidate K = I plus this key, since it learned 4 of 4 seeds where I learned 3): the loss gains
+#   0.03 * KL(pi || action_prior), zero at the prior and a pull back to it elsewhere (tolman.agents.learners.prior_kl).
+#   I's one failure in 8 runs starved by spinning in place (right 0.89, forward 0.01 at 126k), at the 0.47 nats its
+#   floor allowed, with no force back to the forward walk; K learned that seed (dense 1) and ended at trained-goal
+#   success within 500 steps 1.0 at all four seeds it ran (I: 0, 1.0, 0.75, 1.0 at the same seeds).
 maze: &maze
   algo: RecurrentPPO
   policy: CnnLstmPolicy
@@ -62,6 +67,7 @@ maze: &maze
   eval: {episodes: 12, deterministic: false}
   rnd: {coef: 0.5}
   action_prior: [0.7, 0.15, 0.15]
+  prior_kl: 0.03
 
 # Rooms. Measured on RoomSeen (docs/training.md, "Learning per step" and "Re-tuning the default"):
 # * minibatch (see the header). With sb3-contrib's contiguous batches of 128 or 256 (lr 2.5e-4 or 3e-4, entropy
@@ -119,3 +125,4 @@ vector:
 "*":
   <<: *maze
   action_prior: null  # a maze of one's own may have other actions: its untrained policy starts uniform
+  prior_kl: null  # against a uniform prior the pull is a two-sided entropy bonus, which starved the cross maze

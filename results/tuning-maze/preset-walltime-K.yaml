@@ -1,0 +1,16 @@
+description: 'candidate K, CrossMaze goal 2 held out, Only Dense seed 5, 250k: run at the same time as preset-walltime-before.yaml (one trial per core, nothing else running)'
+wall_time: about 17-25 min on one core
+recipe: recipes/K.yaml
+cpus_per_trial: 1
+grid:
+- envs:
+  - id: Tolman/CrossMaze-v0
+    kwargs:
+      held_out_goal: 2
+  schedules:
+  - dense
+  seeds:
+  - 5
+  steps: 250k
+  train:
+    eval_every: 25k
