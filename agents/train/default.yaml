@@ -98,6 +98,12 @@ room: &room
   # RND (schedule rnd), docs/training.md "RND on the rooms": coef 5 and 0.5 without the terminal bootstrap (recipes.py)
   # collapsed to touching nothing (held-out success 0-0.075, 2 seeds each); 0.5 with it: 0.325 / 0.325.
   rnd: {coef: 0.5}
+  # The maze's exploration settings, re-checked on RoomSeen (results/tuning-maze/README.md, "The rooms", candidate
+  # K-room, 4 laptop seeds at 150k): the forward action_prior and prior_kl 0.03. Held-out (RoomUnseen) success
+  # 0.625 / 0.325 / 0.425 / 0.45 at sparse 3 / sparse 0 / dense 0 / dense 3, against this section's 0.0 (collapsed to
+  # touching nothing) / 0.475 / 0.325 / 0.325 without them. The rooms have the maze's Discrete(3).
+  action_prior: [0.7, 0.15, 0.15]
+  prior_kl: 0.03
 
 # Any Gymnasium env without a tolman spec whose observations are a flat Box (recipes.py: the `vector` section),
 # trained with --potential (tolman.wrappers.RewardSchedule): LunarLander-v3, Testbed/MiniGrid-v0, CartPole-v1.
