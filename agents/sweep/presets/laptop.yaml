@@ -1,8 +1,8 @@
 # laptop: the paper's schedule grid at budgets a 2-core machine runs in under 10 hours, in chunks: running the same
 # `tolman sweep --preset laptop --out DIR` again continues it (complete trials are skipped).
 #
-# The committed results/laptop ran the maze section of the default before issue 23 (gae_lambda 0.95, entropy 0.005, no
-# action prior): results/tuning-maze/recipes/default-before.yaml. Budgets, measured with the re-tuned default recipe (README, "Re-tuning the default"), one trial per core:
+# The committed results/laptop ran the default before issue 23 (maze: gae_lambda 0.95, entropy 0.005, no action prior;
+# rooms: no action prior, no prior_kl): results/tuning-maze/recipes/default-before.yaml. Budgets, measured with the re-tuned default recipe (README, "Re-tuning the default"), one trial per core:
 # * RoomSeen 150k: held-out (RoomUnseen) success 0.2-0.47 at 150k over the tuning runs (random 0.06), about
 #   7.5 min per trial. 100k was still near random for some seeds.
 # * CrossMaze, goal 2 held out, 250k: Only Dense and Only Sparse (seed 0) both reach every training goal within
