@@ -1,8 +1,12 @@
 """The one test that shows learning happens (sb3-contrib's tests/test_lstm.py asserts a reward threshold too).
 
 On ``Tolman/RoomSeen-v0`` the ``default`` recipe, after ``BUDGET`` env steps, must touch the target more often
-than a uniformly random policy does on the same episodes (6.25 % of 400 episodes, measured), by 5 points of 200
-episodes. Marked slow: ``python -m pytest -m slow``; CI runs it after the fast suite.
+than a uniformly random policy does on the same episodes (6.25 % of 400 episodes, measured) and than the same run
+after one rollout (its forward ``action_prior`` already beats a uniform walk), by 5 points of 200 episodes. Marked
+slow: ``python -m pytest -m slow``; CI runs it after the fast suite.
+
+With the room section's action prior and prior_kl (issue 23), measured 2026-12-17: after 150,528 steps 0.400, after
+1,024 0.140, random 0.060; 20 min 44 s wall beside two training runs.
 
 BUDGET: 150k steps, seed 0. Measured 2026-12-16 with the re-tuned default (shuffled 32-step chunks, 4 minibatches,
 4 epochs; rooms lr 5e-4, entropy 0.03): trained 0.440 vs random 0.060 of 200 episodes, 17 min 23 s wall with two
@@ -52,13 +56,23 @@ def _success(model: object, seed: int) -> float:
     return float(np.mean([e["success"] for e in episodes]))
 
 
-@pytest.mark.slow
-def test_default_recipe_beats_random_on_room_seen(tmp_path: Path) -> None:
-    result = train(TrainConfig(env_id=ENV, schedule="sparse", steps=BUDGET, out=tmp_path / "run", recipe="default",
+def _trained(tmp_path: Path, name: str, steps: int) -> tuple[RecurrentPPO, int]:
+    result = train(TrainConfig(env_id=ENV, schedule="sparse", steps=steps, out=tmp_path / name, recipe="default",
                                seed=0, eval_every=0, eval_episodes=8, progress=False))
     assert result.status == "complete"
-    model = RecurrentPPO.load(tmp_path / "run" / "checkpoints" / f"step_{result.num_timesteps}.zip", device="cpu")
+    path = tmp_path / name / "checkpoints" / f"step_{result.num_timesteps}.zip"
+    return RecurrentPPO.load(path, device="cpu"), result.num_timesteps
+
+
+@pytest.mark.slow
+def test_default_recipe_beats_random_on_room_seen(tmp_path: Path) -> None:
+    # The room section's forward action_prior already makes the untrained network touch the target more often than
+    # a uniform walk, so learning is measured against that start too: the same run after one rollout.
+    model, steps = _trained(tmp_path, "run", BUDGET)
+    start, start_steps = _trained(tmp_path, "start", 1)
     trained = _success(model, seed=123)
+    untrained = _success(start, seed=123)
     random = _success(_RandomPolicy(3, seed=0), seed=123)
-    print(f"RoomSeen success after {result.num_timesteps} steps: trained {trained:.3f}, random {random:.3f}")
-    assert trained > random + 0.05, (trained, random)
+    print(f"RoomSeen success: after {steps} steps {trained:.3f}, after {start_steps} {untrained:.3f}, "
+          f"random {random:.3f}")
+    assert trained > max(random, untrained) + 0.05, (trained, untrained, random)
