@@ -17,7 +17,7 @@ from typing import Any
 
 import torch
 
-from tolman.validation import discrete_action_count
+from tolman.validation import require_discrete
 
 __all__ = ["apply_action_prior", "check_action_prior", "parse_action_prior"]
 
@@ -43,9 +43,7 @@ def parse_action_prior(value: Any, where: str = "action_prior") -> tuple[float, 
 
 def check_action_prior(action_space: Any, probs: Sequence[float]) -> None:
     """:raises ValueError: ``action_space`` is not ``Discrete`` or has a different number of actions than ``probs``."""
-    n = discrete_action_count(action_space)
-    if n is None:
-        raise ValueError(f"action_prior needs a Discrete action space, got {action_space}")
+    n = require_discrete("action_prior", action_space, "the prior is a probability per action")
     if len(probs) != n:
         raise ValueError(f"action_prior has {len(probs)} probabilities but the action space has {n} actions")
 

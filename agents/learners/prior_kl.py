@@ -43,9 +43,10 @@ def parse_prior_kl(value: Any, where: str = "prior_kl") -> float:
     return float(value)
 
 
-def check_prior_kl(action_space: Any) -> None:
-    """:raises ValueError: ``action_space`` is not ``Discrete`` (the prior is a probability per action)."""
-    require_discrete("prior_kl", action_space, "the prior is a probability per action")
+def check_prior_kl(action_space: Any) -> int:
+    """``n`` of a ``Discrete(n)`` ``action_space``; :raises ValueError: any other space (the prior is a probability
+    per action)."""
+    return require_discrete("prior_kl", action_space, "the prior is a probability per action")
 
 
 def prior_kl_divergence(log_probs: torch.Tensor, log_prior: torch.Tensor) -> torch.Tensor:
@@ -67,8 +68,7 @@ def install_prior_kl(policy: Any, coef: float, ent_coef: float, prior: Sequence[
     """
     if not ent_coef > 0:
         raise ValueError(f"prior_kl needs ent_coef > 0 (the loss term it rides on), got {ent_coef!r}")
-    check_prior_kl(policy.action_space)
-    n = int(policy.action_space.n)
+    n = check_prior_kl(policy.action_space)
     probs = [1.0 / n] * n if prior is None else [float(p) for p in prior]
     if len(probs) != n:
         raise ValueError(f"prior_kl: the prior has {len(probs)} probabilities but the action space has {n} actions")
