@@ -40,8 +40,9 @@ def _runs(args: argparse.Namespace) -> list[ProbeRun]:
     from tolman.validation import output_dir, positive_int
 
     positive_int("--torch-threads", args.torch_threads)
-    positive_int("--seed", args.seed, allow_zero=True)
-    for flag in ("episodes", "max_episodes", "bins_per_cell", "resolution", "batch_envs", "batch_steps"):
+    positive_int("--seed", getattr(args, "seed", 0), allow_zero=True)
+    for flag in ("episodes", "max_episodes", "bins_per_cell", "resolution", "batch_envs", "batch_steps",
+                 "episodes_per_goal", "episode_limit"):
         if getattr(args, flag, None) is not None:
             positive_int("--" + flag.replace("_", "-"), getattr(args, flag))
     if getattr(args, "folds", None) is not None and (isinstance(args.folds, bool) or args.folds < 2):
@@ -201,6 +202,18 @@ def _choice(args: argparse.Namespace) -> int:
     return 0
 
 
+def _final_eval(args: argparse.Namespace) -> int:
+    from tolman.probes import final_eval as final_eval_probe
+
+    for run in _runs(args):
+        rows = final_eval_probe.probe(run, args.checkpoints, episodes_per_goal=args.episodes_per_goal,
+                                      episode_limit=args.episode_limit, progress=_progress(args))
+        _print(f"{run.name}: wrote {run.probe_dir / final_eval_probe.CSV} (success within the cap, exact 95 % CIs)",
+               rows, ("step", "goal", "n_episodes", "success_rate", "success_ci_low", "success_ci_high",
+                      "episode_limit"))
+    return 0
+
+
 def _map_decoding(args: argparse.Namespace) -> int:
     from tolman.probes import map_decoding as decoding_probe
 
@@ -275,11 +288,14 @@ def _sharpness(args: argparse.Namespace) -> int:
 
 
 # ------------------------------------------------------------------------------------------------ parser
-def _common(parser: argparse.ArgumentParser, *, runs_optional: bool = False, checkpoints: str = "all") -> None:
+def _common(parser: argparse.ArgumentParser, *, runs_optional: bool = False, checkpoints: str = "all",
+            seed: bool = True) -> None:
+    """The options every probe has; ``seed=False`` for a probe whose episodes' seed is fixed by the run."""
     parser.add_argument("run_dirs", nargs="*" if runs_optional else "+", type=Path, metavar="RUN_DIR")
     parser.add_argument("--out", type=Path, default=Path("results/probes"),
                         help="comparison plots when several RUN_DIRs are given (default: results/probes)")
-    parser.add_argument("--seed", type=int, default=0, help="seed of episodes, batches and directions (default 0)")
+    if seed:
+        parser.add_argument("--seed", type=int, default=0, help="seed of episodes, batches and directions (default 0)")
     parser.add_argument("--checkpoints", default=checkpoints,
                         help=f"all, last, first,last, every:K or comma-separated steps (default: {checkpoints})")
     parser.add_argument("--torch-threads", type=int, default=1, help="torch intra-op threads (default 1)")
@@ -366,6 +382,15 @@ def add_probe_parser(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument("--max-steps", type=int, default=3000,
                    help="steps after which an episode without a choice counts as 'none' (default 3000)")
     p.set_defaults(func=_choice)
+
+    p = parsers["final-eval"] = sub.add_parser(
+        "final-eval", help="a large evaluation of the last checkpoint (30 episodes per goal, the tight limit as cap)")
+    _common(p, checkpoints="last", seed=False)  # its episodes' seed is the run's (final_eval_seed): no --seed
+    p.add_argument("--episodes-per-goal", type=int, default=30,
+                   help="episodes per goal; 3x this in all for envs without goals (default 30)")
+    p.add_argument("--episode-limit", type=int, default=None,
+                   help="the cap of each episode, which success is judged within (default: the tight limit, 500)")
+    p.set_defaults(func=_final_eval)
 
     p = parsers["map-decoding"] = sub.add_parser("map-decoding", help="linear decoding of position and goal from h_t")
     _common(p)

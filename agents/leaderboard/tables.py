@@ -40,8 +40,9 @@ from tolman.agents.rundir.results import EVAL_METRICS, RunResults, find_run_dirs
 from tolman.registry import variant_kwargs as registry_variant_kwargs
 from tolman.schedules import is_sparse_to_dense
 
-__all__ = ["BOARD_COLUMNS", "CP_COLUMNS", "CURVE_COLUMNS", "METRICS", "POI_COLUMNS", "RUN_COLUMNS", "Board",
-           "build_board", "cell_key", "clopper_pearson", "code_version", "collect", "is_s2d", "run_row",
+__all__ = ["BOARD_COLUMNS", "CP_COLUMNS", "CURVE_COLUMNS", "FINAL_EVAL_COLUMNS", "METRICS", "POI_COLUMNS",
+           "RUN_COLUMNS", "Board", "build_board", "cell_key", "clopper_pearson", "code_version", "collect",
+           "final_eval_columns", "is_s2d", "run_row",
            "schedule_order", "variant_kwargs"]
 
 #: Exact (Clopper–Pearson) 95 % intervals of a run's final success rates (:func:`clopper_pearson`); appended last,
@@ -49,13 +50,20 @@ __all__ = ["BOARD_COLUMNS", "CP_COLUMNS", "CURVE_COLUMNS", "METRICS", "POI_COLUM
 CP_COLUMNS = ("success_rate_ci_low", "success_rate_ci_high", "success_tight_ci_low", "success_tight_ci_high")
 #: Metric -> direction: +1 higher is better, -1 lower is better, 0 no direction (no probability of improvement).
 METRICS: dict[str, int] = {"success_rate": 1, "success_tight": 1, "success_auc": 1, "episode_length": -1,
-                           "episode_length_median": -1, "return": 1, "sharpness": 0, "map_choice_rate": 1}
+                           "episode_length_median": -1, "return": 1, "sharpness": 0, "map_choice_rate": 1,
+                           "final_eval_success": 1}
+#: ``tolman probe final-eval``'s figure of the run (:func:`final_eval_columns`): its success within the cap over
+#: ``final_eval_n`` episodes of its primary goal group at its final step, with the exact 95 % interval; appended
+#: after :data:`CP_COLUMNS`, so every earlier column of runs.csv reads as before.
+FINAL_EVAL_COLUMNS = ("final_eval_success", "final_eval_n", "final_eval_limit", "final_eval_ci_low",
+                      "final_eval_ci_high")
+_RUN_METRICS = tuple(m for m in METRICS if m not in FINAL_EVAL_COLUMNS)
 RUN_COLUMNS = ("run", "run_dir", "status", "env", "kwargs", "split", "recipe", "schedule", "stages", "switch_steps",
                "switched_at", "seed", "steps", "num_timesteps", "max_episode_steps", "eval_protocol", "final_step",
                "n_episodes",
-               "n_unfinished", *METRICS, "map_choice_n", "wall_s", "code_version", "git_sha", "git_dirty",
+               "n_unfinished", *_RUN_METRICS, "map_choice_n", "wall_s", "code_version", "git_sha", "git_dirty",
                "tolman_version",
-               *COPY_COLUMNS, *CP_COLUMNS)
+               *COPY_COLUMNS, *CP_COLUMNS, *FINAL_EVAL_COLUMNS)
 BOARD_COLUMNS = ("env", "kwargs", "split", "recipe", "schedule", "steps", "n_runs", "n_incomplete", "metric", "iqm",
                  "mean", "ci_low", "ci_high")
 POI_COLUMNS = ("env", "kwargs", "split", "recipe", "steps", "metric", "method", "baseline", "n_method", "n_baseline",
@@ -199,6 +207,24 @@ def _map_choice(run_dir: Path) -> dict[str, Any]:
     return {"map_choice_rate": round(float(np.mean(hits)), 6), "map_choice_n": len(hits)}
 
 
+def final_eval_columns(results: RunResults) -> dict[str, Any]:
+    """:data:`FINAL_EVAL_COLUMNS` from ``probes/final_eval.csv`` (``tolman probe final-eval``): its row of the run's
+    primary goal group at the run's final evaluation step; empty without one. A final evaluation of an earlier
+    checkpoint is not the run's final figure, so it is not read as one."""
+    # The file's name is spelled here, not imported from tolman.probes (torch): the leaderboard is a layer below.
+    rows = read_csv(Path(results.run_dir) / "probes" / "final_eval.csv")
+    mine = [r for r in rows if r.get("goal") == results.goal and results.final_step is not None
+            and to_float(r.get("step")) == results.final_step]
+    if not mine:
+        return dict.fromkeys(FINAL_EVAL_COLUMNS)
+    row = mine[-1]
+    n, limit = to_float(row.get("n_episodes")), to_float(row.get("episode_limit"))
+    return {"final_eval_success": to_float(row.get("success_rate")), "final_eval_n": None if n is None else int(n),
+            "final_eval_limit": None if limit is None else int(limit),
+            "final_eval_ci_low": to_float(row.get("success_ci_low")),
+            "final_eval_ci_high": to_float(row.get("success_ci_high"))}
+
+
 def clopper_pearson(rate: float | None, n: int | None) -> tuple[float | None, float | None]:
     """The exact binomial (Clopper–Pearson) 95 % interval of a success rate observed over ``n`` episodes
     (``scipy.stats.binomtest(k, n).proportion_ci(method="exact")``, ``k = rate · n``); ``(None, None)`` without a
@@ -244,6 +270,7 @@ def run_row(results: RunResults) -> dict[str, Any]:
         "wall_s": _wall_s(m),
         "code_version": code_version(m), "git_sha": git.get("sha"), "git_dirty": git.get("dirty"),
         "tolman_version": (m.get("versions") or {}).get("tolman"), **_cp_columns(results),
+        **final_eval_columns(results),
     }
     return row
 

@@ -20,7 +20,14 @@ from typing import Any
 
 from tolman.agents.rundir.files import read_csv
 from tolman.agents.rundir.results import to_float
-from tolman.probes.defaults import ACTIONS_CSV, CHOICE_CSV, MAP_DECODING_CSV, RNN_DISTANCE_CSV, SHARPNESS_CSV
+from tolman.probes.defaults import (
+    ACTIONS_CSV,
+    CHOICE_CSV,
+    FINAL_EVAL_CSV,
+    MAP_DECODING_CSV,
+    RNN_DISTANCE_CSV,
+    SHARPNESS_CSV,
+)
 from tolman.references import import_reference
 
 __all__ = ["SWEEP_PROBES", "missing_probes", "parse_probes", "run_probes"]
@@ -34,6 +41,7 @@ _PROBES: dict[str, tuple[str, str]] = {
     "actions": ("tolman.probes.actions:probe", ACTIONS_CSV),
     "map-decoding": ("tolman.probes.map_decoding:probe", MAP_DECODING_CSV),
     "choice": ("tolman.probes.choice:probe_rows", CHOICE_CSV),  # Detour, Shortcut, CrossMaze: the first choice
+    "final-eval": ("tolman.probes.final_eval:probe", FINAL_EVAL_CSV),  # the run's large final evaluation
 }
 #: ``tolman probe`` name -> the CSV it writes into ``RUN_DIR/probes/``.
 SWEEP_PROBES: dict[str, str] = {name: csv for name, (_, csv) in _PROBES.items()}
