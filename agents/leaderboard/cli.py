@@ -11,7 +11,11 @@ from collections import Counter, defaultdict
 from pathlib import Path
 from typing import Any
 
-__all__ = ["add_leaderboard_parser", "run_leaderboard"]
+__all__ = ["DEFAULT_LEARNED", "add_leaderboard_parser", "run_leaderboard"]
+
+#: ``--learned`` when neither the flag nor a ``--preset`` says: trained-goal-style success within the tight limit
+#: on three quarters of an evaluation's episodes (issue #23's "learned").
+DEFAULT_LEARNED = "success_tight>=0.75"
 
 
 def _read_table(path: Path) -> list[dict[str, str]]:
@@ -56,13 +60,41 @@ def logrank_path(survival_csv: Path) -> Path:
 _Table = tuple[Path, list[dict[str, Any]], tuple[str, ...]]
 
 
+def _apply_preset(args: argparse.Namespace, from_table: bool) -> None:
+    """``--preset``: the preset's pre-registered analysis (``analysis``) fills ``--learned``, ``--primary``,
+    ``--contrasts`` and ``--goal`` (not for a runs.csv source, which already holds its goal group); a flag given as
+    well must say the same, or the analysis would drift from what was registered."""
+    from tolman.agents.leaderboard.paired import parse_contrasts
+    from tolman.agents.sweep.grid import load_preset
+
+    if args.preset is None:
+        return
+    analysis = load_preset(args.preset).analysis
+    if analysis is None:
+        raise ValueError(f"--preset {args.preset}: the preset declares no 'analysis' to apply")
+    for flag, attr, registered, same in (
+        ("--learned", "learned", analysis.learned, lambda given: given == analysis.learned),
+        ("--primary", "primary", analysis.flag(analysis.primary),
+         lambda given: parse_contrasts(given, "--primary") == list(analysis.primary)),
+        ("--contrasts", "contrasts", analysis.flag(analysis.contrasts),
+         lambda given: parse_contrasts(given, "--contrasts") == list(analysis.contrasts)),
+        ("--goal", "goal", None if from_table else analysis.goal, lambda given: given == analysis.goal),
+    ):
+        given = getattr(args, attr)
+        if given is not None and registered and not same(given):
+            raise ValueError(f"{flag} {given!r} differs from what --preset {args.preset} pre-registers "
+                             f"({registered!r}); drop one of them")
+        if given is None and registered:
+            setattr(args, attr, registered)
+
+
 def _stat_args(args: argparse.Namespace) -> tuple[list[tuple[str, str]], list[tuple[str, str]], Any]:
     """``--contrasts``, ``--primary`` and ``--learned`` parsed, before any work."""
     from tolman.agents.leaderboard.paired import parse_contrasts
     from tolman.agents.leaderboard.survival import parse_learned
 
     return (parse_contrasts(args.contrasts, "--contrasts"), parse_contrasts(args.primary, "--primary"),
-            parse_learned(args.learned))
+            parse_learned(args.learned or DEFAULT_LEARNED))
 
 
 def _contrast_tables(args: argparse.Namespace, parsed: tuple[list[tuple[str, str]], list[tuple[str, str]], Any],
@@ -123,6 +155,7 @@ def run_leaderboard(args: argparse.Namespace) -> int:
     sources = [Path(s) for s in args.sources]
     tables = [s for s in sources if s.suffix == ".csv"]
     out = _check_outputs(args, from_table=bool(tables))
+    _apply_preset(args, from_table=bool(tables))
     parsed = _stat_args(args)
     reps = DEFAULT_REPS if args.reps is None else args.reps
     if reps < 100:
@@ -251,7 +284,10 @@ def add_leaderboard_parser(subparsers: Any) -> argparse.ArgumentParser:
     stats.add_argument("--primary", metavar="M:B,...",
                        help="the pre-registered primary contrasts (reported even if not in --contrasts); Holm's "
                             "correction runs over these")
-    stats.add_argument("--learned", default="success_tight>=0.75", metavar="METRIC>=X",
-                       help="what counts as learned for time-to-learn (default: success_tight>=0.75)")
+    stats.add_argument("--learned", default=None, metavar="METRIC>=X",
+                       help=f"what counts as learned for time-to-learn (default: {DEFAULT_LEARNED})")
+    stats.add_argument("--preset", metavar="NAME|YAML",
+                       help="apply a sweep preset's pre-registered analysis (its 'analysis' key: --learned, "
+                            "--primary, --contrasts, --goal); a flag given too must agree with it")
     parser.set_defaults(func=run_leaderboard)
     return parser

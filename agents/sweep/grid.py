@@ -12,6 +12,7 @@ A **preset** is a YAML file in ``agents/sweep/presets/`` (``smoke``, ``laptop``,
     env_kwargs: {obs_width: 24}            # every trial's env kwargs; not part of the trial name
     train: {eval_every: 1024}              # TrainConfig fields for every trial (see TRAIN_OPTIONS)
     probes: [sharpness]                    # probes run on each trial's final checkpoint (probes.py)
+    analysis: {primary: [s2d-c2:dense]}    # the pre-registered analysis (analysis.py; tolman leaderboard --preset)
     grid:                                  # groups, each its own envs x schedules x seeds
       - envs: [Tolman/RoomSeen-v0, {id: Tolman/CrossMaze-v0, kwargs: {held_out_goal: 2}}]
         schedules: [sparse, dense, s2d-c1] # or "all"
@@ -34,6 +35,7 @@ from typing import TYPE_CHECKING, Any
 
 import yaml
 
+from tolman.agents.sweep.analysis import Analysis, parse_analysis
 from tolman.agents.sweep.probes import parse_probes
 from tolman.schedules import BUILTIN_SCHEDULES, Schedule, parse_steps
 from tolman.validation import positive_int
@@ -54,7 +56,8 @@ TRAIN_OPTIONS: dict[str, type | tuple[type, ...]] = {
 }
 _STEP_OPTIONS = ("eval_every", "checkpoint_every")  # accept "10k" like --steps
 
-_TOP_KEYS = {"description", "wall_time", "recipe", "cpus_per_trial", "env_kwargs", "train", "grid", "steps", "probes"}
+_TOP_KEYS = {"description", "wall_time", "recipe", "cpus_per_trial", "env_kwargs", "train", "grid", "steps", "probes",
+             "analysis"}
 _GROUP_KEYS = {"envs", "schedules", "seeds", "steps", "recipe", "env_kwargs", "train", "probes"}
 # Characters kept in a RUN_DIR name; anything else (">" of multi-stage schedules, spaces, "/") becomes "_" or "-".
 _UNSAFE = re.compile(r"[^A-Za-z0-9._=,@+-]")
@@ -283,6 +286,8 @@ class Preset:
     description: str = ""
     wall_time: str = ""
     cpus_per_trial: int = 1
+    analysis: Analysis | None = None
+    """The pre-registered analysis (preset key ``analysis``), None where the preset declares none."""
 
 
 def preset_path(name_or_path: str) -> Path:
@@ -367,8 +372,11 @@ def load_preset(name_or_path: str) -> Preset:
             probes=parse_probes(raw["probes"], f"{gwhere}: probes") if "probes" in raw else top_probes,
         ))
     cpus = positive_int(f"{where}: cpus_per_trial", data.get("cpus_per_trial", 1))
+    analysis = parse_analysis(data.get("analysis"), f"{where}: analysis",
+                              schedules=[s for g in groups for s in g.schedules])
     name = next((k for k, v in PRESETS.items() if name_or_path in (k, v)), path.stem)
-    return Preset(name, path, tuple(groups), str(data.get("description", "")), str(data.get("wall_time", "")), cpus)
+    return Preset(name, path, tuple(groups), str(data.get("description", "")), str(data.get("wall_time", "")), cpus,
+                  analysis)
 
 
 def override(
