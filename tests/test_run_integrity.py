@@ -665,3 +665,41 @@ def test_a_sigterm_while_the_envs_and_model_are_built_ends_the_run_interrupted(
     monkeypatch.setattr(trainer, "_build_model", build)
     resumed = train(fake_config(out, str(recipe), 1000, resume=True))
     assert resumed.status == "complete" and resumed.num_timesteps == 1024
+
+
+# ------------------------------------------------------------------------------------------ the evaluation protocol
+
+
+def test_eval_episode_limit_caps_every_evaluation_and_is_recorded(tmp_path: Path, recipe: str) -> None:
+    out = tmp_path / "run"
+    assert train(fake_config(out, recipe, 1024, eval_episode_limit=10, eval_episodes=4)).status == "complete"
+    rows = [r for r in read_eval(out)]
+    assert rows and {r["episode_limit"] for r in rows} == {"10"} and {r["tight_limit"] for r in rows} == {"10"}
+    # the fake's episodes last 25 steps and it has no time limit of its own: every evaluation episode ends at 10
+    assert {r["episode_length"] for r in rows} == {"10.0"}
+    assert manifest(out)["evaluation"]["episode_limit"] == 10
+
+
+@pytest.mark.parametrize("change, flag", [({"eval_episode_limit": 20}, "--eval-episode-limit"),
+                                          ({"eval_episodes": 6}, "--eval-episodes")])
+def test_a_resumed_run_keeps_its_evaluation_protocol(tmp_path: Path, recipe: str, change: dict[str, int],
+                                                     flag: str) -> None:
+    out = tmp_path / "run"
+    first = train(fake_config(out, recipe, 1024, eval_episode_limit=10, eval_episodes=4), callbacks=[StopAt(600)])
+    assert first.status == "interrupted"
+    before = snapshot(out)
+    with pytest.raises(ValueError, match=rf"^{flag}: .* a resumed run keeps its evaluation protocol"):
+        train(fake_config(out, recipe, 1024, resume=True, **{"eval_episode_limit": 10, "eval_episodes": 4, **change}))
+    assert snapshot(out) == before  # refused before anything was written
+    # Named by no flag, the resumed session evaluates as the run did.
+    assert train(fake_config(out, recipe, 1024, resume=True)).status == "complete"
+    rows = read_eval(out)
+    assert {r["episode_limit"] for r in rows} == {"10"} and {r["n_episodes"] for r in rows} == {"4"}
+    assert {int(r["step"]) for r in rows} == {0, 512, 1024}
+
+
+def read_eval(run_dir: Path) -> list[dict[str, str]]:
+    import csv
+
+    with (run_dir / "eval.csv").open(newline="") as f:
+        return list(csv.DictReader(f))

@@ -51,7 +51,7 @@ PRESETS: dict[str, str] = {"smoke": "smoke.yaml", "laptop": "laptop.yaml", "pape
 
 #: TrainConfig fields a preset's ``train:`` may set (the rest of TrainConfig is the trial itself or the executor's).
 TRAIN_OPTIONS: dict[str, type | tuple[type, ...]] = {
-    "eval_every": int, "eval_episodes": int, "checkpoint_every": int, "n_envs": int,
+    "eval_every": int, "eval_episodes": int, "eval_episode_limit": int, "checkpoint_every": int, "n_envs": int,
     "ent_before": (int, float), "ent_after": (int, float), "device": str,
 }
 _STEP_OPTIONS = ("eval_every", "checkpoint_every")  # accept "10k" like --steps

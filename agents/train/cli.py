@@ -41,6 +41,9 @@ def add_train_parser(subparsers: Any) -> argparse.ArgumentParser:
     parser.add_argument("--eval-every", type=str, default=None,
                         help="held-out evaluation period in env steps; 0 = only at the end (default: steps/10)")
     parser.add_argument("--eval-episodes", type=int, default=None, help="episodes per evaluation (default: recipe)")
+    parser.add_argument("--eval-episode-limit", type=int, default=None,
+                        help="the most steps an evaluation episode runs (default 5000; 500, the tight limit, makes "
+                             "frequent evaluations cheap)")
     parser.add_argument("--resume", action="store_true", help="continue RUN_DIR from its newest valid checkpoint")
     parser.add_argument("--device", default="cpu", choices=("cpu", "cuda", "auto"), help="learner device")
     parser.add_argument("--ent-before", type=float, default=None, help="entropy coefficient before T1")
@@ -97,6 +100,7 @@ def run_train(args: argparse.Namespace) -> int:
         checkpoint_every=_optional_steps("--checkpoint-every", args.checkpoint_every),
         eval_every=_optional_steps("--eval-every", args.eval_every, allow_zero=True),
         eval_episodes=args.eval_episodes,
+        eval_episode_limit=args.eval_episode_limit,
         resume=args.resume,
         device=args.device,
         ent_before=args.ent_before,

@@ -48,7 +48,13 @@ class TrainConfig:
     eval_every: int | None = None
     """Held-out evaluation period in global steps; default ``steps // 10``; 0 evaluates only at the end."""
     eval_episodes: int | None = None
-    """Episodes per evaluation; default from the recipe."""
+    """Episodes per evaluation; default from the recipe. A resumed run keeps its own (a different one is refused)."""
+    eval_episode_limit: int | None = None
+    """The most steps a periodic evaluation episode runs; default 5,000
+    (:data:`~tolman.agents.train.evaluation.DEFAULT_EPISODE_LIMIT`), capped at the env's limit. The tight limit
+    (500) as the cap makes an evaluation at most ``episodes × 500`` steps, so a run can be evaluated often for its
+    time-to-learn (``success_tight`` is the same either way; ``success_rate`` becomes success within the cap). A
+    resumed run keeps its own (a different one is refused)."""
     resume: bool = False
     """Continue RUN_DIR from its newest valid checkpoint."""
     device: str = "cpu"

@@ -555,19 +555,21 @@ class HeldOutEvaluator:
         rows: Sequence[dict[str, Any]] = (),
         wrapper: RewardWrapperSpec | None = None,
         version: int = EVAL_PROTOCOL_VERSION,
+        episode_limit: int | None = None,
     ) -> HeldOutEvaluator:
         """The evaluator of a run on the registered ``env_id`` with training ``env_kwargs``: the spec's held-out
         split (:func:`~tolman.agents.train.envs.eval_split_for`), the run's episode limit
         (:func:`env_episode_limit`), its held-out goal, the episodes of :func:`eval_seed` of ``run_seed``, and
-        protocol ``version`` (:func:`run_protocol_version` of the run's manifest); warns when the env has no
-        held-out split."""
+        protocol ``version`` (:func:`run_protocol_version` of the run's manifest) and ``episode_limit`` (None:
+        :data:`DEFAULT_EPISODE_LIMIT`); warns when the env has no held-out split."""
         split = eval_split_for(env_id)
         if split.split == "train":  # resolved, so env_id is filled in: the label says it
             print(f"tolman: warning: {env_id} has no held-out eval split; evaluating on the training env "
                   "(recorded as eval_env.eval_on_training_env in the manifest)", file=sys.stderr)
         return cls(split, env_kwargs, max_episode_steps=env_episode_limit(env_id, env_kwargs), episodes=episodes,
                    deterministic=deterministic, seed=eval_seed(run_seed), csv_path=csv_path, rows=rows,
-                   held_out_goal=split.held_out_goal(env_id, env_kwargs), wrapper=wrapper, version=version)
+                   held_out_goal=split.held_out_goal(env_id, env_kwargs), wrapper=wrapper, version=version,
+                   episode_limit=episode_limit)
 
     def has_step(self, step: int) -> bool:
         """Whether ``eval.csv`` already holds an evaluation at ``step``."""

@@ -115,7 +115,7 @@ def _validate(cfg: TrainConfig) -> None:
     positive_int("steps", cfg.steps)
     positive_int("seed", cfg.seed, allow_zero=True)
     for name, allow_zero in (("n_envs", False), ("checkpoint_every", False), ("eval_every", True),
-                             ("eval_episodes", False), ("torch_threads", False)):
+                             ("eval_episodes", False), ("eval_episode_limit", False), ("torch_threads", False)):
         if getattr(cfg, name) is not None:  # None: the default
             positive_int(name, getattr(cfg, name), allow_zero=allow_zero)
     for name in ("ent_before", "ent_after"):
@@ -225,6 +225,20 @@ def _device(requested: str) -> str:
     return requested
 
 
+def _check_same_evaluation(old: dict[str, Any], evaluator: HeldOutEvaluator, run_dir: Path) -> None:
+    """A resumed run's evaluations stay one protocol: the episodes and episode limit its manifest records (a
+    request that names none gets them), so eval.csv never mixes evaluations of two sizes or caps.
+
+    :raises ValueError: ``--eval-episodes`` or ``--eval-episode-limit`` asks for others, naming both.
+    """
+    for key, flag in (("episodes", "--eval-episodes"), ("episode_limit", "--eval-episode-limit")):
+        had, wants = old.get(key), getattr(evaluator.protocol, key)
+        if had is not None and int(had) != int(wants):
+            raise ValueError(f"{flag}: {run_dir} was evaluated with {key} {had}, and a resumed run keeps its "
+                             f"evaluation protocol; this request gives {wants}. Drop the flag, or train into a new "
+                             "RUN_DIR")
+
+
 def _begin_session(
     cfg: TrainConfig, env_id: str, env_kwargs: dict[str, Any], recipe: Recipe, schedule: Schedule,
     point: ResumePoint, device: str, wrapper: RewardWrapperSpec | None = None,
@@ -233,11 +247,14 @@ def _begin_session(
     # The held-out split, the run's episode limit, its held-out goal and the evaluation seed, resolved once
     # (HeldOutEvaluator.for_run, which `tolman evaluate` uses too); the manifest records the same values. A
     # resumed run keeps its protocol version, so that its eval.csv stays one protocol.
+    old_eval = (point.old or {}).get("evaluation") or {}
     evaluator = HeldOutEvaluator.for_run(
-        env_id, env_kwargs, episodes=int(cfg.eval_episodes or recipe.eval["episodes"]),
+        env_id, env_kwargs, episodes=int(cfg.eval_episodes or old_eval.get("episodes") or recipe.eval["episodes"]),
         deterministic=bool(recipe.eval["deterministic"]), run_seed=cfg.seed, csv_path=point.run_dir / "eval.csv",
         rows=point.eval_rows(), wrapper=wrapper, version=run_protocol_version(point.old),
+        episode_limit=cfg.eval_episode_limit or old_eval.get("episode_limit"),
     )
+    _check_same_evaluation(old_eval, evaluator, point.run_dir)
     run = _Run(cfg, schedule, point.run_dir, evaluator, wrapper)
     run.session = {"started_at": now_iso(), "start_step": point.start, "end_step": point.start, "steps_per_s": None,
                    "git": git_info(), "versions": package_versions()}
