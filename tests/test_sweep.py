@@ -169,6 +169,28 @@ def test_builtin_presets_expand_to_the_documented_grids() -> None:
     assert len(trials) == 5 * len(BUILTIN_SCHEDULES) * 6
 
 
+def test_the_decisive_preset_is_the_registered_design() -> None:
+    from tolman.agents.sweep.analysis import Analysis
+
+    decisive = load_preset("decisive")
+    trials = expand(decisive.groups)
+    validate(trials)
+    cells = {(t.env_id, t.env_kwargs.get("held_out_goal")) for t in trials}
+    assert cells == {("Tolman/CrossMaze-v0", 0), ("Tolman/CrossMaze-v0", 1), ("Tolman/CrossMaze-v0", 2),
+                     ("Tolman/Playroom-v0", None)}  # the paper's four maze rows
+    for cell in cells:  # every schedule at seeds 0-2 in every cell
+        mine = [t for t in trials if (t.env_id, t.env_kwargs.get("held_out_goal")) == cell]
+        assert {(t.schedule, t.seed) for t in mine} >= {(s, k) for s in BUILTIN_SCHEDULES for k in range(3)}
+    primary = [t for t in trials if t.env_kwargs.get("held_out_goal") == 0 and t.seed >= 3]
+    assert {(t.schedule, t.seed) for t in primary} == {(s, k) for s in ("sparse", "dense", "s2d-c2")
+                                                      for k in range(3, 8)}
+    assert len(trials) == 4 * 3 * len(BUILTIN_SCHEDULES) + 15 and {t.steps for t in trials} == {250_000}
+    assert all(t.probes == ("final-eval",) for t in trials)
+    assert all(t.train_options == {"eval_every": 10_000, "eval_episode_limit": 500} for t in trials)
+    assert decisive.analysis == Analysis("success_tight>=0.75", "train", (("s2d-c2", "dense"), ("s2d-c2", "sparse")),
+                                         (), 0.05)
+
+
 def test_overrides_filter_envs_and_replace_axes() -> None:
     groups = override(load_preset("laptop").groups, envs=[("Tolman/CrossMaze-v0", {})], seeds=(7,), steps=1000,
                       schedules=("dense",), env_kwargs={"obs_width": 20})

@@ -47,7 +47,8 @@ __all__ = ["PRESETS", "TRAIN_OPTIONS", "Group", "Preset", "Trial", "env_label", 
            "parse_env_list", "parse_schedules", "parse_seeds", "preset_path", "trial_name", "validate"]
 
 #: Built-in presets: name -> file in ``agents/sweep/presets/``.
-PRESETS: dict[str, str] = {"smoke": "smoke.yaml", "laptop": "laptop.yaml", "paper": "paper.yaml"}
+PRESETS: dict[str, str] = {"smoke": "smoke.yaml", "laptop": "laptop.yaml", "paper": "paper.yaml",
+                           "decisive": "decisive.yaml"}
 
 #: TrainConfig fields a preset's ``train:`` may set (the rest of TrainConfig is the trial itself or the executor's).
 TRAIN_OPTIONS: dict[str, type | tuple[type, ...]] = {
