@@ -90,6 +90,29 @@ def test_comparison_is_in_percent_and_keeps_either_sides_schedules(tmp_path: Pat
     assert "| sparse | 57.26 ± 0.03 | – | 0 |" in md
 
 
+def test_comparison_sets_the_large_final_evaluation_beside_the_paper_where_runs_have_one(tmp_path: Path) -> None:
+    from test_final_eval import write_final_eval
+
+    for seed, k in enumerate((16, 24, 32)):  # success within 500 over 32 final episodes of all goals
+        run = fake_run(tmp_path / "runs", "s2d-c1", seed, [0.0, 0.5])
+        write_final_eval(run, 100, "all", k, 32)
+    fake_run(tmp_path / "runs", "dense", 0, [0.0, 0.5])  # never probed
+    out = tmp_path / "lb" / "leaderboard.csv"
+    assert cli_main(["leaderboard", str(tmp_path / "runs"), "-o", str(out), "--reps", "200", "--goal", "all"]) == 0
+    rows = {r["schedule"]: r for r in read_csv(out.with_name("paper.csv"))}
+    board = {r["schedule"]: r for r in read_csv(out) if r["metric"] == "final_eval_success"}
+    mine = rows["s2d-c1"]
+    assert mine["final_eval_n_runs"] == "3" and set(board) == {"s2d-c1"}
+    assert float(mine["final_eval_iqm"]) == pytest.approx(100 * float(board["s2d-c1"]["iqm"]), abs=0.01)
+    assert float(mine["final_eval_ci_low"]) <= float(mine["final_eval_iqm"]) <= float(mine["final_eval_ci_high"])
+    assert rows["dense"]["final_eval_iqm"] == "" and rows["dense"]["iqm"] != ""  # ours, but no final evaluation
+    assert cli_main(["leaderboard", str(tmp_path / "runs"), "-o", str(out), "--md", str(out.with_suffix(".md")),
+                     "--reps", "200", "--goal", "all"]) == 0
+    md = out.with_suffix(".md").read_text()
+    assert "| schedule | paper | ours: IQM [95 % CI] | n | final evaluation: IQM [95 % CI] | n |" in md
+    assert f"| {float(mine['final_eval_iqm']):.1f} [" in md and "| dense | 57.54 ± 0.07 |" in md
+
+
 def test_sections_without_a_paper_row_write_an_empty_paper_csv(tmp_path: Path) -> None:
     board_grid(tmp_path / "runs")  # judged on the held-out goal: not the paper's measure
     out = tmp_path / "lb" / "leaderboard.csv"

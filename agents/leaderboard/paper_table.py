@@ -80,19 +80,25 @@ def paper_row(env: str, kwargs: str | Mapping[str, Any], split: str) -> PaperRow
     return None
 
 
-#: Columns of ``paper.csv``: the paper's figure and ours (IQM and its 95 % CI of success_rate), both in percent.
+#: Columns of ``paper.csv``: the paper's figure and ours (IQM and its 95 % CI of success_rate), both in percent;
+#: last, where the runs have one, the IQM [95 % CI] of their large final evaluation (``final_eval_success``,
+#: ``tolman probe final-eval``: success within its cap, the tight limit by default) over ``final_eval_n_runs``.
 COMPARISON_COLUMNS = ("task", "env", "kwargs", "split", "recipe", "schedule", "paper_perf", "paper_spread", "steps",
-                      "n_runs", "iqm", "ci_low", "ci_high")
+                      "n_runs", "iqm", "ci_low", "ci_high", "final_eval_n_runs", "final_eval_iqm",
+                      "final_eval_ci_low", "final_eval_ci_high")
 
 
 def comparison(board_rows: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
     """One row per (leaderboard section with a paper row, schedule of either): the paper's Perf. and our final
     ``success_rate`` IQM [95 % CI] times 100; a side the other lacks is left empty."""
     ours: dict[tuple[str, str, str, str], dict[str, Mapping[str, Any]]] = {}
+    final: dict[tuple[str, str, str, str, str], Mapping[str, Any]] = {}
     for row in board_rows:
+        key = (str(row["env"]), str(row["kwargs"]), str(row["split"]), str(row["recipe"]))
         if row.get("metric") == "success_rate":
-            key = (str(row["env"]), str(row["kwargs"]), str(row["split"]), str(row["recipe"]))
             ours.setdefault(key, {})[str(row["schedule"])] = row
+        elif row.get("metric") == "final_eval_success":
+            final[(*key, str(row["schedule"]))] = row
     out: list[dict[str, Any]] = []
     for (env, kwargs, split, recipe), by_schedule in sorted(ours.items()):
         paper = paper_row(env, kwargs, split)
@@ -100,11 +106,14 @@ def comparison(board_rows: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
             continue
         for schedule in sorted(set(paper.perf) | set(by_schedule), key=schedule_order):
             mine = by_schedule.get(schedule, {})
+            large = final.get((env, kwargs, split, recipe, schedule), {})
             mean, spread = paper.perf.get(schedule, ("", ""))
             out.append({"task": paper.task, "env": env, "kwargs": kwargs, "split": split, "recipe": recipe,
                         "schedule": schedule, "paper_perf": mean, "paper_spread": spread,
                         "steps": mine.get("steps", ""), "n_runs": mine.get("n_runs", ""),
-                        **{k: _percent(mine.get(k)) for k in ("iqm", "ci_low", "ci_high")}})
+                        **{k: _percent(mine.get(k)) for k in ("iqm", "ci_low", "ci_high")},
+                        "final_eval_n_runs": large.get("n_runs", ""),
+                        **{f"final_eval_{k}": _percent(large.get(k)) for k in ("iqm", "ci_low", "ci_high")}})
     return out
 
 

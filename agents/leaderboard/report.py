@@ -158,17 +158,25 @@ def _paper_lines(rows: Sequence[Mapping[str, Any]]) -> list[str]:
         return []
     steps = sorted({str(r["steps"]) for r in rows if str(r.get("steps", ""))})
 
-    def ours(row: Mapping[str, Any]) -> str:
-        if row.get("iqm") in (None, ""):
+    def ours(row: Mapping[str, Any], prefix: str = "") -> str:
+        if row.get(f"{prefix}iqm") in (None, ""):
             return "–"
-        return f"{float(row['iqm']):.1f} [{float(row['ci_low']):.1f}, {float(row['ci_high']):.1f}]"
+        return (f"{float(row[f'{prefix}iqm']):.1f} [{float(row[f'{prefix}ci_low']):.1f}, "
+                f"{float(row[f'{prefix}ci_high']):.1f}]")
 
+    large = any(row.get("final_eval_iqm") not in (None, "") for row in rows)  # a column only where runs have one
     lines = [f"Against the paper's {rows[0]['task']} row (table \"sharpness\", {PAPER_BUDGET}; ours at "
-             f"{', '.join(steps) or '?'} env steps), success in %:", "",
-             "| schedule | paper | ours: IQM [95 % CI] | n |", "|---|---|---|---|"]
+             f"{', '.join(steps) or '?'} env steps), success in %"
+             + (" (final evaluation: `tolman probe final-eval`, within its cap)" if large else "") + ":", "",
+             "| schedule | paper | ours: IQM [95 % CI] | n |"
+             + (" final evaluation: IQM [95 % CI] | n |" if large else ""),
+             "|---|---|---|---|" + ("---|---|" if large else "")]
     for row in rows:
         paper = "–" if row["paper_perf"] in (None, "") else f"{float(row['paper_perf']):.2f} ± {row['paper_spread']}"
-        lines.append(f"| {row['schedule']} | {paper} | {ours(row)} | {row.get('n_runs') or 0} |")
+        line = f"| {row['schedule']} | {paper} | {ours(row)} | {row.get('n_runs') or 0} |"
+        if large:
+            line += f" {ours(row, 'final_eval_')} | {row.get('final_eval_n_runs') or 0} |"
+        lines.append(line)
     return [*lines, ""]
 
 
