@@ -2,7 +2,9 @@
 # the latent maze also under Blodgett's groups (no reward until T = 50k, then sparse; never rewarded).
 # 150k steps: the cross maze's dense runs learn its trained goals by 75-100k at 0.25 m steps (results/tuning-maze),
 # and these mazes take 0.5 m steps (docs/classic.md, "Episode limits"). The choice probe runs on each final
-# checkpoint of the detour and shortcut trials (probes/choice.csv -> map_choice_rate in the leaderboard).
+# checkpoint of the detour and shortcut trials (probes/choice.csv -> map_choice_rate in the leaderboard). The
+# periodic evaluations are capped at the tight limit, 500 steps (7-19x these mazes' shortest paths of 26-71 steps,
+# docs/classic.md): an evaluation costs at most 6,000 steps instead of 60,000, and success_tight is the same.
 description: "Detour, Shortcut x {sparse, dense, s2d-c1}; LatentMaze x {sparse, none>sparse@50k, none, s2d-c1}; seeds 0-2, 150k"
 wall_time: "about 15 min per trial on one core (estimated from the cross maze's 250k trials); 30 trials"
 recipe: default
@@ -12,10 +14,10 @@ grid:
     schedules: [sparse, dense, s2d-c1]
     seeds: 0-2
     steps: 150k
-    train: {eval_every: 25k}
+    train: {eval_every: 25000, eval_episode_limit: 500}
     probes: [choice]
   - envs: [Tolman/LatentMaze-v0]
     schedules: [sparse, "none>sparse@50k", none, s2d-c1]
     seeds: 0-2
     steps: 150k
-    train: {eval_every: 25k}
+    train: {eval_every: 25000, eval_episode_limit: 500}
