@@ -632,3 +632,44 @@ def test_the_resolved_schedules_are_written_to_the_plan_file(tmp_path: Path, fak
     assert [t["name"] for t in written] == [t.name for t in trials]
     assert [Schedule.from_dict(t["resolved_schedule"]) for t in written] == [resolved[t.name] for t in trials]
     assert written[1]["resolved_schedule"]["switch_steps"] == [100]
+
+
+# ------------------------------------------------------------------------------------------ any Gymnasium env
+
+CARTPOLE_PRESET = """
+description: CartPole under a potential
+recipe: default
+cpus_per_trial: 1
+train: {potential: "tolman.testbeds:cartpole_upright", success: "tolman.testbeds:terminated_with_reward",
+        eval_every: 0, eval_episodes: 2}
+grid:
+  - envs: [CartPole-v1]
+    schedules: [sparse, "s2d@256"]
+    seeds: [0]
+    steps: 512
+"""
+
+
+def test_a_sweep_trains_any_gymnasium_env_under_a_potential(tmp_path: Path) -> None:
+    preset = tmp_path / "cartpole.yaml"
+    preset.write_text(CARTPOLE_PRESET)
+    trials = expand(load_preset(str(preset)).groups)
+    schedules = validate(trials)  # the recipe's `vector` section and the wrapper's build check, as tolman train
+    assert schedules["CartPole-v1__default__s2d@256__s0"].stages == ("sparse", "dense")
+    assert cli_main(["sweep", "--preset", str(preset), "--out", str(tmp_path / "out"), "--workers", "1"]) == 0
+    for name in ("CartPole-v1__default__sparse__s0", "CartPole-v1__default__s2d@256__s0"):
+        manifest = json.loads((tmp_path / "out" / name / "manifest.json").read_text())
+        assert manifest["status"] == "complete"
+        assert manifest["reward_wrapper"]["potential"] == "tolman.testbeds:cartpole_upright"
+        assert manifest["recipe"]["algo"] == "PPO"  # the vector section, not the maze's
+    switched = json.loads((tmp_path / "out" / "CartPole-v1__default__s2d@256__s0" / "manifest.json").read_text())
+    assert switched["stage_switches"] and all(int(e["step"]) >= 256 for e in switched["stage_switches"])
+
+
+def test_a_bad_potential_fails_the_sweep_before_any_trial(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    preset = tmp_path / "cartpole.yaml"
+    preset.write_text(CARTPOLE_PRESET.replace("tolman.testbeds:cartpole_upright", "tolman.testbeds:no_such_fn"))
+    assert cli_main(["sweep", "--preset", str(preset), "--out", str(tmp_path / "out"), "--dry-run"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--potential" in err[0] and "no_such_fn" in err[0]
+    assert not (tmp_path / "out").exists()

@@ -54,6 +54,9 @@ PRESETS: dict[str, str] = {"smoke": "smoke.yaml", "laptop": "laptop.yaml", "pape
 TRAIN_OPTIONS: dict[str, type | tuple[type, ...]] = {
     "eval_every": int, "eval_episodes": int, "eval_episode_limit": int, "checkpoint_every": int, "n_envs": int,
     "ent_before": (int, float), "ent_after": (int, float), "device": str,
+    # Any Gymnasium env under tolman.wrappers.RewardSchedule (tolman train --potential / --success): part of the
+    # run's identity, so a trial resumed under another potential is refused like any other change.
+    "potential": str, "success": str,
 }
 _STEP_OPTIONS = ("eval_every", "checkpoint_every")  # accept "10k" like --steps
 
@@ -463,12 +466,12 @@ def validate(trials: Sequence[Trial]) -> dict[str, Schedule]:
 
     :raises ValueError: the first bad one, named.
     """
-    from tolman.agents.train.envs import check_env_id
+    from tolman.agents.train.envs import check_env_id, spec_less_observation_space
     from tolman.agents.train.recipes import load_recipe
     from tolman.agents.train.transition_points import schedule_for_env
 
     bare: dict[str, str] = {}
-    parsed: dict[tuple[str, str, int], Schedule] = {}
+    parsed: dict[tuple[str, str, int, bool], Schedule] = {}
     recipes: dict[tuple[str, str], Recipe] = {}
     resolved: dict[str, Schedule] = {}
     for trial in trials:
@@ -476,11 +479,14 @@ def validate(trials: Sequence[Trial]) -> dict[str, Schedule]:
             bare[trial.env_id] = check_env_id(trial.env_id)
         env = bare[trial.env_id]
         try:
-            key = (env, trial.schedule, trial.steps)
+            # A trial under --potential gets the C points `tolman train` gives it (the testbeds' paper budgets).
+            wrapped = trial.train_options.get("potential") is not None
+            key = (env, trial.schedule, trial.steps, wrapped)
             if key not in parsed:
-                parsed[key] = schedule_for_env(trial.schedule, env, trial.steps)
-            if (env, trial.recipe) not in recipes:
-                recipes[(env, trial.recipe)] = load_recipe(trial.recipe, env)
+                parsed[key] = schedule_for_env(trial.schedule, env, trial.steps, wrapped=wrapped)
+            if (env, trial.recipe) not in recipes:  # the section `tolman train` picks (`vector` for a flat Box)
+                space = spec_less_observation_space(env, trial.env_kwargs)
+                recipes[(env, trial.recipe)] = load_recipe(trial.recipe, env, observation_space=space)
         except ValueError as exc:
             raise ValueError(f"trial {trial.name}: {exc}") from None
         resolved[trial.name] = parsed[key]
@@ -497,19 +503,24 @@ def _check_env_kwargs(trials: Sequence[Trial], bare: Mapping[str, str], resolved
         the trial.
     """
     from tolman.agents.rundir.files import canonical_json
-    from tolman.agents.train.envs import learner_env_kwargs
-    from tolman.agents.train.trainer import check_env_builds
+    from tolman.agents.train.trainer import check_env_builds, training_env_kwargs
+    from tolman.wrappers import RewardWrapperSpec
 
-    seen: set[tuple[str, str, str]] = set()
+    seen: set[tuple[str, str, str, str | None, str | None]] = set()
     for trial in trials:
         env, kwargs = bare[trial.env_id], trial.all_env_kwargs
-        key = (env, trial.recipe, canonical_json(kwargs))
+        potential, success = trial.train_options.get("potential"), trial.train_options.get("success")
+        key = (env, trial.recipe, canonical_json(kwargs), potential, success)
         if key in seen:
             continue
         seen.add(key)
         recipe = recipes[(env, trial.recipe)]  # loaded once by validate()
-        final = learner_env_kwargs(env, recipe.gamma, recipe.env_kwargs, kwargs)
+        wrapper = None if potential is None else RewardWrapperSpec(potential, recipe.gamma, success)
+        final = training_env_kwargs(env, recipe, kwargs, wrapper)
+        stages = resolved[trial.name].stages
         try:
-            check_env_builds(env, {**final, "reward": resolved[trial.name].stages[0]})
+            if wrapper is not None:
+                wrapper.check()  # a potential that does not load fails the sweep, naming --potential
+            check_env_builds(env, {**final, "reward": stages[0]}, wrapper=wrapper, modes=stages[1:])
         except ValueError as exc:
             raise ValueError(f"--env-kwargs: trial {trial.name}: {exc}") from None

@@ -206,6 +206,24 @@ def eval_split_for(env_id: str) -> EvalSplit:
     return split.resolved(resolve_env_id(env_id))
 
 
+def spec_less_observation_space(env_id: str, env_kwargs: dict[str, Any]) -> Any:
+    """The observation space of an env without a tolman spec (for the recipe's ``vector`` section), or None: a
+    tolman env (its family picks its section) or one that does not build (the trainer's ``check_env_builds`` and
+    the sweep's env check say why, with the final kwargs)."""
+    from tolman.registry import get_spec
+
+    if get_spec(env_id) is not None:
+        return None
+    try:
+        env = gym.make(env_id, **{k: v for k, v in env_kwargs.items() if k != "reward"})
+    except Exception:  # reported by the callers' own build check
+        return None
+    try:
+        return env.observation_space
+    finally:
+        env.close()
+
+
 def cpu_count() -> int:
     """CPUs this process may use (the affinity mask, not the machine's total)."""
     try:

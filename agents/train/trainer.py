@@ -50,7 +50,6 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import gymnasium as gym
 import torch
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from stable_baselines3.common.logger import Logger
@@ -74,7 +73,14 @@ from tolman.agents.train.callbacks import (
     TrainingDiagnostics,
 )
 from tolman.agents.train.config import VEC_ENV_KINDS, TrainConfig, budget_timesteps
-from tolman.agents.train.envs import build_env, check_env_id, cpu_count, learner_env_kwargs, make_vec_env
+from tolman.agents.train.envs import (
+    build_env,
+    check_env_id,
+    cpu_count,
+    learner_env_kwargs,
+    make_vec_env,
+    spec_less_observation_space,
+)
 from tolman.agents.train.evaluation import EVAL_COLUMNS, HeldOutEvaluator, run_protocol_version
 from tolman.agents.train.manifest import initial_manifest, now_iso, package_versions
 from tolman.agents.train.recipes import Recipe, load_recipe
@@ -435,15 +441,13 @@ def train(config: TrainConfig, *, callbacks: Sequence[BaseCallback] = ()) -> Tra
     elif cfg.success is not None:
         raise ValueError("--success needs --potential (it is part of the RewardSchedule wrapper)")
     env_id = check_env_id(cfg.env_id) or cfg.env_id  # the registered id; cfg.env_id may be "module:Id"
-    recipe = load_recipe(cfg.recipe, env_id, observation_space=_spec_less_observation_space(env_id, cfg.env_kwargs))
+    recipe = load_recipe(cfg.recipe, env_id, observation_space=spec_less_observation_space(env_id, cfg.env_kwargs))
     if cfg.vec_env is None:  # resolved once: the manifest records the kind the run used
         cfg = dataclasses.replace(cfg, vec_env=recipe.vec_env["kind"])
     wrapper = None if cfg.potential is None else RewardWrapperSpec(cfg.potential, recipe.gamma, cfg.success)
     schedule = schedule_for_env(cfg.schedule, env_id, cfg.steps, wrapped=wrapper is not None)
     run_dir = Path(cfg.out) if cfg.out is not None else default_run_dir(cfg.env_id, cfg.schedule, cfg.seed)
-    # Under the wrapper the shaping's gamma is the wrapper's (recipe.gamma), never an env kwarg.
-    env_kwargs = (learner_env_kwargs(env_id, recipe.gamma, recipe.env_kwargs, cfg.env_kwargs) if wrapper is None
-                  else {**recipe.env_kwargs, **cfg.env_kwargs})
+    env_kwargs = training_env_kwargs(env_id, recipe, cfg.env_kwargs, wrapper)
     check_env_builds(env_id, {**env_kwargs, "reward": schedule.stages[0]}, wrapper=wrapper,
                      modes=schedule.stages[1:], action_prior=recipe.action_prior,
                      entropy_floor=recipe.entropy_floor, action_floor=recipe.action_floor,
@@ -465,21 +469,14 @@ def _one_line(exc: BaseException) -> str:
     return f"{type(exc).__name__}: {text.splitlines()[0] if text else ''}"
 
 
-def _spec_less_observation_space(env_id: str, env_kwargs: dict[str, Any]) -> Any:
-    """The observation space of an env without a tolman spec (for the recipe's ``vector`` section), or None: a
-    tolman env (its family picks its section) or one that does not build (:func:`check_env_builds` says why)."""
-    from tolman.registry import get_spec
-
-    if get_spec(env_id) is not None:
-        return None
-    try:
-        env = gym.make(env_id, **{k: v for k, v in env_kwargs.items() if k != "reward"})
-    except Exception:  # reported by check_env_builds with the final kwargs
-        return None
-    try:
-        return env.observation_space
-    finally:
-        env.close()
+def training_env_kwargs(env_id: str, recipe: Recipe, user_kwargs: dict[str, Any],
+                        wrapper: RewardWrapperSpec | None) -> dict[str, Any]:
+    """The kwargs the training envs are built with: the recipe's, then the user's, then the learner's γ as
+    ``shaping_gamma`` (:func:`~tolman.agents.train.envs.learner_env_kwargs`). Under ``wrapper`` (``--potential``)
+    the shaping's γ is the wrapper's (the recipe's), never an env kwarg."""
+    if wrapper is None:
+        return learner_env_kwargs(env_id, recipe.gamma, recipe.env_kwargs, user_kwargs)
+    return {**recipe.env_kwargs, **user_kwargs}
 
 
 def check_env_builds(env_id: str, kwargs: dict[str, Any], *, wrapper: RewardWrapperSpec | None = None,
