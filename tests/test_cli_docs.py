@@ -81,6 +81,18 @@ def test_bench_envs_cli_writes_csv(tmp_path: Path, capsys: pytest.CaptureFixture
     assert "Tolman/RoomSeen-v0" in capsys.readouterr().out
 
 
+def test_bench_leaderboard_times_the_decisive_report(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "lb.csv"
+    assert main(["bench", "leaderboard", "--runs", "18", "--evals", "5", "--stats", "--no-plots",
+                 "--csv", str(out)]) == 0
+    rows = list(csv.DictReader(out.open()))
+    assert {r["runs"] for r in rows} == {"18"}
+    assert rows[-1]["phase"] == "whole command with the paired and time-to-learn tables"
+    assert all(float(r["seconds"]) >= 0 for r in rows)
+    assert main(["bench", "leaderboard", "--runs", "18", "--evals", "0", "--csv", str(out)]) == 2
+    assert "--evals" in capsys.readouterr().err
+
+
 def test_cross_maze_shortest_path_matches_layout() -> None:
     # Spawn cells (row 14, y = 1.5 m) to the north goal point (row 1, y = 14.5 m) is 13 m straight ahead
     # (spawn faces north, same x). Success needs Manhattan distance < 2 m: the smallest n with

@@ -241,7 +241,8 @@ def _run_leaderboard_bench(args: argparse.Namespace) -> int:
     from tolman.agents.bench.sweep import measure_leaderboard
     from tolman.bench import _report
 
-    rows = measure_leaderboard(positive_int("--runs", args.runs), plots=not args.no_plots)
+    rows = measure_leaderboard(positive_int("--runs", args.runs), plots=not args.no_plots, stats=args.stats,
+                               evals=positive_int("--evals", args.evals))
     return _report(rows, args.csv)
 
 
@@ -250,5 +251,9 @@ def add_bench_leaderboard_parser(subparsers: Any) -> None:
     parser = subparsers.add_parser("leaderboard", help="time tolman leaderboard over synthetic RUN_DIRs")
     parser.add_argument("--runs", type=int, default=500, help="synthetic RUN_DIRs (default 500)")
     parser.add_argument("--no-plots", action="store_true", help="leave out the plots")
+    parser.add_argument("--stats", action="store_true",
+                        help="also the paired, time-to-learn and Kaplan-Meier outputs (the decisive grid's report)")
+    parser.add_argument("--evals", type=int, default=11, help="evaluations per synthetic run (default 11; the "
+                                                              "decisive preset's runs have 26)")
     parser.add_argument("--csv", type=Path, default=default_csv("leaderboard"), help=CSV_HELP)
     parser.set_defaults(func=_run_leaderboard_bench)

@@ -125,8 +125,12 @@ class LeaderboardSpeed:
     seconds: float
 
 
-def measure_leaderboard(n_runs: int, plots: bool = True) -> list[LeaderboardSpeed]:
-    """Seconds per phase of ``tolman leaderboard`` over ``n_runs`` synthetic RUN_DIRs (and the whole command)."""
+def measure_leaderboard(n_runs: int, plots: bool = True, stats: bool = False,
+                        evals: int = 11) -> list[LeaderboardSpeed]:
+    """Seconds per phase of ``tolman leaderboard`` over ``n_runs`` synthetic RUN_DIRs of ``evals`` evaluations each
+    (and the whole command). ``stats``: the whole command also writes issue 26's tables (``--paired-csv``,
+    ``--survival-csv`` with its log-rank table, ``--km-plot``, with a primary contrast), as the decisive grid's
+    report does."""
     from tolman.agents.leaderboard.report import markdown, plot_curves, plot_profiles
     from tolman.agents.leaderboard.tables import RUN_COLUMNS, build_board, collect
     from tolman.agents.rundir.files import atomic_write_csv
@@ -135,10 +139,13 @@ def measure_leaderboard(n_runs: int, plots: bool = True) -> list[LeaderboardSpee
     rows = []
     with tempfile.TemporaryDirectory(prefix="tolman-bench-lb-") as folder:
         root = Path(folder)
-        synthetic_runs(root / "runs", n_runs)
+        synthetic_runs(root / "runs", n_runs, evals=evals)
         out = root / "out"
         t0 = time.perf_counter()
         argv = ["leaderboard", str(root / "runs"), "-o", str(out / "leaderboard.csv"), "--md", str(out / "lb.md")]
+        if stats:
+            argv += ["--paired-csv", str(out / "paired.csv"), "--survival-csv", str(out / "ttl.csv"),
+                     "--km-plot", str(out / "km.png"), "--primary", "s2d-c2:dense,s2d-c2:sparse"]
         with contextlib.redirect_stdout(io.StringIO()):  # the tables of 500 synthetic runs are not the result here
             code = cli_main([*argv, "--plots", str(out / "plots")] if plots else argv)
         whole = time.perf_counter() - t0
@@ -159,5 +166,7 @@ def measure_leaderboard(n_runs: int, plots: bool = True) -> list[LeaderboardSpee
             t = time.perf_counter()
             n = len(plot_profiles(run_rows, out / "plots2")) + len(plot_curves(curve_rows, out / "plots2"))
             rows.append(LeaderboardSpeed(n_runs, f"plots ({n} PNGs)", round(time.perf_counter() - t, 2)))
-        rows.append(LeaderboardSpeed(n_runs, "whole command" + (" with --plots" if plots else ""), round(whole, 2)))
+        flags = [f for f, on in (("--plots", plots), ("the paired and time-to-learn tables", stats)) if on]
+        rows.append(LeaderboardSpeed(n_runs, "whole command" + (" with " + " and ".join(flags) if flags else ""),
+                                     round(whole, 2)))
     return rows
