@@ -44,8 +44,12 @@
 # (96 x 15.5 + 27 x 22) / 2 = about 17 h on 2 cores, an hour more than the issue's "about 16 hours"; the eight
 # Cross Maze 0 seeds of the primary schedules are that hour.
 #
-# Run in resumable chunks (a re-run skips complete trials and resumes interrupted ones):
-#   tolman sweep --preset decisive --out runs/decisive --export results/decisive --workers 2
+# Run in resumable chunks (a re-run skips complete trials and resumes interrupted ones), every chunk on the same
+# code: from a frozen install of one commit, so the leaderboard pools the trials without --pool-versions (it refuses
+# runs of different code versions otherwise):
+#   pip install --no-deps --target /work/frozen/decisive .    (once, at the commit that starts the grid)
+#   PYTHONPATH=/work/frozen/decisive python -m tolman.cli sweep --preset decisive --out runs/decisive \
+#     --export results/decisive --workers 2
 # The primary analysis, as registered (the preset's `analysis` fills --learned, --goal and --primary):
 #   tolman leaderboard results/decisive/Tolman-CrossMaze-v0__held_out_goal=0__* --preset decisive \
 #     -o results/decisive/cm0/leaderboard.csv --survival-csv results/decisive/cm0/ttl.csv \
