@@ -26,18 +26,17 @@
 #
 # Power (tolman power, docs/statistics.md: a bootstrap of measured runs; the method arm's event times scaled by the
 # effect and rounded up to a 10,240-step grid, censored runs kept censored, detection at alpha / 2, Holm's first
-# step of two), 2000 simulations per cell. Baseline: the K runs of Cross Maze 2 measured so far.
-#   Only Dense (seeds 0, 1, 2, 5; first >= 0.75 at 75,776-150,528, all learned):
-#     seeds per arm   effect 0.75   0.67 (1.5x)   0.5 (2x)   0.33 (3x)
-#     3               0.09          0.18          0.41       0.43
-#     5               0.11          0.31          0.79       0.97
-#     8               0.26          0.57          0.97       1.00
-#     10              0.37          0.70          0.99       1.00
-#   Only Sparse (seeds 0, 1, 2; 50,176-175,104, wider): 8 seeds 0.13 / 0.13 / 0.33 / 0.88, 10 seeds 0.45 at 2x.
-# So the primary cells' 8 seeds detect a 2x faster S2D-C2 against Only Dense (0.97) and miss a 1.5x one (0.57);
-# against Only Sparse only a 3x one (0.88). The 3-seed cells detect nothing smaller than 3x at 0.8: they are
-# descriptive (our figure beside the paper's). The baselines are 4 and 3 runs; re-run on all K runs before the
-# first trial (the commands below) and update this table if it moves.
+# step of two), 2000 simulations per cell. Baseline: K's Cross Maze 2 runs at ten seeds per schedule
+# (results/tuning-maze/runs-K, runs-walltime-K, runs-K-more; all 20 reached >= 0.75, at 25,600-175,104 steps):
+#   seeds per arm   effect 0.75   0.67 (1.5x)   0.5 (2x)   0.33 (3x)        (Only Dense | Only Sparse baseline)
+#   3               0.05 | 0.06   0.16 | 0.17   0.41 | 0.26   0.51 | 0.39
+#   5               0.08 | 0.06   0.27 | 0.20   0.68 | 0.41   0.98 | 0.61
+#   8               0.18 | 0.09   0.52 | 0.39   0.93 | 0.72   1.00 | 0.91
+#   10              0.27 | 0.12   0.65 | 0.47   0.97 | 0.84   1.00 | 0.97
+# So the primary cells' 8 seeds detect a 2x faster S2D-C2 against Only Dense (0.93) and, against Only Sparse (whose
+# times spread wider), a 3x one (0.91; 2x at 0.72); neither a 1.5x one (0.52, 0.39). The 3-seed cells detect
+# nothing below 3x at 0.8: they are descriptive (our figure beside the paper's). Re-run before the first trial if
+# more K runs land (the commands below).
 #
 # Wall time, from measured per-trial times of the default (one trial per core, two at a time): 15 min per cross-maze
 # trial (12.7-16.9, 9 runs), 21.5 min per playroom trial (20.3-22.8, 5 runs), about 0.5 min for final-eval:
