@@ -5,8 +5,8 @@
 #
 # Design
 # * Envs: CrossMaze with held_out_goal 0, 1 and 2 (the table's three rows), and the Playroom; 250k steps each, the
-#   budget at which the default learned the cross maze (goal 2) in every K run so far and met the playroom's
-#   length goal at 5 of 5 seeds. C1/C2/C3 scale with the budget: 25k / 50k / 75k.
+#   budget at which the default learned the cross maze (goal 2) in 19 of 20 K runs (ten seeds per schedule) and
+#   met the playroom's length goal at 5 of 5 seeds. C1/C2/C3 scale with the budget: 25k / 50k / 75k.
 # * Schedules: all 8 of the paper's plus rnd (9), seeds 0-2 in every cell; seeds 3-7 more for the primary
 #   contrasts' three schedules (sparse, dense, s2d-c2) on Cross Maze 0, so they have 8 seeds each.
 # * Seeds pair the schedules: a seed fixes the initialisation and the evaluation episodes, and S2D shares Only
@@ -38,8 +38,9 @@
 # nothing below 3x at 0.8: they are descriptive (our figure beside the paper's). Re-run before the first trial if
 # more K runs land (the commands below).
 #
-# Wall time, from measured per-trial times of the default (one trial per core, two at a time): 15 min per cross-maze
-# trial (12.7-16.9, 9 runs), 21.5 min per playroom trial (20.3-22.8, 5 runs), about 0.5 min for final-eval:
+# Wall time, from measured per-trial times of the default (one trial per core, two at a time): 15.7 min per
+# cross-maze trial on average (10.2-20.7, 20 runs, some beside other work), 21.5 min per playroom trial (20.3-22.8,
+# 5 runs), about 0.5 min for final-eval:
 # (96 x 15.5 + 27 x 22) / 2 = about 17 h on 2 cores, an hour more than the issue's "about 16 hours"; the eight
 # Cross Maze 0 seeds of the primary schedules are that hour.
 #
