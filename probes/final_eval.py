@@ -75,14 +75,6 @@ def probe(run: ProbeRun | str | Path, checkpoints: str = "last", *, episodes_per
                       episode_limit=episode_limit, progress=progress)
 
 
-def _wrapper(manifest: dict[str, Any]) -> RewardWrapperSpec | None:
-    """The run's reward wrapper (``--potential``) as its manifest recorded it; None for a tolman env."""
-    record = manifest.get("reward_wrapper")
-    if not record:
-        return None
-    return RewardWrapperSpec(str(record["potential"]), float(record["gamma"]), record.get("success"))
-
-
 def evaluator_for(run: ProbeRun, *, episodes_per_goal: int = EPISODES_PER_GOAL,
                   episode_limit: int | None = None) -> HeldOutEvaluator:
     """The final evaluation's :class:`HeldOutEvaluator` for ``run`` (see the module docstring), writing nowhere.
@@ -100,7 +92,7 @@ def evaluator_for(run: ProbeRun, *, episodes_per_goal: int = EPISODES_PER_GOAL,
         split, env_kwargs, max_episode_steps=None if max_steps is None else int(max_steps), episodes=3 * per_goal,
         deterministic=deterministic, seed=final_eval_seed(run.seed), csv_path=run.probe_dir / CSV,
         episode_limit=limit, tight_limit=limit, held_out_goal=split.held_out_goal(env_id, env_kwargs),
-        wrapper=_wrapper(run.manifest), version=EVAL_PROTOCOL_VERSION,
+        wrapper=RewardWrapperSpec.from_dict(run.manifest.get("reward_wrapper")), version=EVAL_PROTOCOL_VERSION,
     )
 
 

@@ -10,6 +10,7 @@ from pathlib import Path
 
 import pytest
 from test_leaderboard import fake_run, read_csv
+from test_probes_e2e import ENV_KWARGS, RECIPE  # a tiny CNN-LSTM; 32-step episodes cap the final eval below 500
 
 from tolman.agents.leaderboard.tables import FINAL_EVAL_COLUMNS, build_board, clopper_pearson, collect
 from tolman.agents.sweep.probes import SWEEP_PROBES, missing_probes, parse_probes
@@ -18,24 +19,6 @@ from tolman.agents.train.evaluation import EVAL_COLUMNS, ModelActor, eval_seed
 from tolman.cli import main
 from tolman.probes import load_run
 from tolman.probes.final_eval import COLUMNS, FINAL_EVAL_SEED_SHIFT, evaluator_for, final_eval_seed
-
-#: Tiny frames and 32-step episodes: the run's own limit, which caps the final evaluation below the tight 500.
-ENV_KWARGS = {"obs_width": 24, "obs_height": 16, "max_episode_steps": 32}
-RECIPE = """
-"*":
-  policy: CnnLstmPolicy
-  n_steps: 64
-  batch_size: 128
-  n_epochs: 1
-  policy_kwargs:
-    features_extractor_class: tolman.agents.learners.networks:CompactCNN
-    features_extractor_kwargs: {features_dim: 16, convs: [[8, 3, 2], [8, 3, 2]]}
-    lstm_hidden_size: 16
-    shared_lstm: false
-    enable_critic_lstm: true
-    net_arch: []
-  eval: {episodes: 3}
-"""
 
 
 @pytest.fixture(scope="module")

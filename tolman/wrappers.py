@@ -176,6 +176,13 @@ class RewardWrapperSpec:
     def wrap(self, env: gym.Env, reward: str) -> RewardSchedule:
         return RewardSchedule(env, self.potential, gamma=self.gamma, reward=reward, success=self.success)
 
+    @classmethod
+    def from_dict(cls, record: dict[str, Any] | None) -> RewardWrapperSpec | None:
+        """The spec a manifest's ``reward_wrapper`` (:meth:`to_dict`) records; None for none (a tolman env)."""
+        if not record:
+            return None
+        return cls(str(record["potential"]), float(record["gamma"]), record.get("success"))
+
     def to_dict(self) -> dict[str, Any]:
         return {"class": "tolman.wrappers:RewardSchedule", "potential": self.potential, "gamma": self.gamma,
                 "success": self.success}

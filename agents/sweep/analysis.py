@@ -5,7 +5,7 @@ the other contrasts, fixed in the preset before its first trial runs and read ba
 Schema (every key optional)::
 
     analysis:
-      learned: success_tight>=0.75          # time-to-learn's threshold (tolman leaderboard --learned)
+      learned: success_tight>=0.75          # time-to-learn's threshold (tolman leaderboard --learned; its default)
       goal: train                           # the goal group time-to-learn is judged on (documentation: --goal)
       primary: [s2d-c2:dense, s2d-c2:sparse]  # Holm's family (--primary)
       contrasts: [s2d-c1:dense, d2s-c2:dense] # reported too, uncorrected (--contrasts)
@@ -32,7 +32,8 @@ ANALYSIS_KEYS = ("learned", "goal", "primary", "contrasts", "alpha")
 class Analysis:
     """A preset's pre-registered analysis (see the module docstring); contrasts are ``(method, baseline)``."""
 
-    learned: str = "success_tight>=0.75"
+    learned: str | None = None
+    """None: the leaderboard's default (``tolman leaderboard --learned``)."""
     goal: str | None = None
     primary: tuple[tuple[str, str], ...] = ()
     contrasts: tuple[tuple[str, str], ...] = ()
@@ -73,8 +74,10 @@ def parse_analysis(value: Any, where: str, schedules: Sequence[str] = ()) -> Ana
     unknown = sorted(set(value) - set(ANALYSIS_KEYS))
     if unknown:
         raise ValueError(f"{where}: unknown keys {unknown}; known: {list(ANALYSIS_KEYS)}")
-    learned = str(value.get("learned", Analysis.learned))
-    parse_learned(learned, f"{where}.learned")
+    learned = value.get("learned")
+    if learned is not None:
+        learned = str(learned)
+        parse_learned(learned, f"{where}.learned")
     goal = value.get("goal")
     if goal is not None and (not isinstance(goal, str | int) or isinstance(goal, bool) or str(goal) == ""):
         raise ValueError(f"{where}.goal must be a goal group (held_out, train, all or a goal index), got {goal!r}")

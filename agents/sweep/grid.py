@@ -485,7 +485,7 @@ def validate(trials: Sequence[Trial]) -> dict[str, Schedule]:
             if key not in parsed:
                 parsed[key] = schedule_for_env(trial.schedule, env, trial.steps, wrapped=wrapped)
             if (env, trial.recipe) not in recipes:  # the section `tolman train` picks (`vector` for a flat Box)
-                space = spec_less_observation_space(env, trial.env_kwargs)
+                space = spec_less_observation_space(env, trial.all_env_kwargs)
                 recipes[(env, trial.recipe)] = load_recipe(trial.recipe, env, observation_space=space)
         except ValueError as exc:
             raise ValueError(f"trial {trial.name}: {exc}") from None
