@@ -6,6 +6,13 @@ two- or three-layer conv stack with few filters and a small projection. The extr
 observations (the rooms' ``{"image", "goal"}``): image keys go through the conv stack, every other key
 (already one-hot / flattened by SB3's ``preprocess_obs``) is concatenated before the projection, so the goal
 conditions the features the LSTM sees.
+
+``goal_fusion="gated"`` also conditions the conv features themselves: gated attention (Chaplot et al. 2018,
+"Gated-Attention Architectures for Task-Oriented Language Grounding", built for ViZDoom's "go to the <object>"
+rooms). The non-image keys pass through one linear layer and a sigmoid to a gate per channel of each image's last
+conv map, which multiplies that map before it is flattened. With plain concatenation the 2-wide goal one-hot is a
+few of the projection's hundreds of inputs, and telling the target from the other object has to be learned
+downstream of features that do not depend on it.
 """
 
 from __future__ import annotations
@@ -19,15 +26,18 @@ from stable_baselines3.common.preprocessing import get_flattened_obs_dim, is_ima
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 from torch import nn
 
-__all__ = ["CompactCNN", "conv_stack"]
+__all__ = ["GOAL_FUSIONS", "CompactCNN", "conv_stack"]
+
+#: How the non-image keys of a Dict observation condition the features (see the module docstring).
+GOAL_FUSIONS = ("concat", "gated")
 
 #: (out_channels, kernel, stride) per conv layer; 16-32 filters with an aggressive first stride keep the
 #: forward pass cheap at the mazes' 114x64 frames while keeping a few pixels per metre of corridor.
 DEFAULT_CONVS: tuple[tuple[int, int, int], ...] = ((16, 8, 4), (32, 4, 2))
 
 
-def conv_stack(in_channels: int, convs: Sequence[Sequence[int]]) -> nn.Sequential:
-    """ReLU conv layers ``(out, kernel, stride)`` followed by a flatten."""
+def conv_stack(in_channels: int, convs: Sequence[Sequence[int]], *, flatten: bool = True) -> nn.Sequential:
+    """ReLU conv layers ``(out, kernel, stride)``, followed by a flatten unless ``flatten=False``."""
     layers: list[nn.Module] = []
     channels = in_channels
     for spec in convs:
@@ -36,7 +46,8 @@ def conv_stack(in_channels: int, convs: Sequence[Sequence[int]]) -> nn.Sequentia
         out, kernel, stride = (int(v) for v in spec)
         layers += [nn.Conv2d(channels, out, kernel_size=kernel, stride=stride), nn.ReLU()]
         channels = out
-    layers.append(nn.Flatten())
+    if flatten:
+        layers.append(nn.Flatten())
     return nn.Sequential(*layers)
 
 
@@ -52,6 +63,8 @@ class CompactCNN(BaseFeaturesExtractor):
         whose other keys are any SB3-preprocessable space (Discrete goals become one-hot vectors).
     :param features_dim: size of the projected feature vector the LSTM receives.
     :param convs: ``(out_channels, kernel, stride)`` per conv layer.
+    :param goal_fusion: ``"concat"`` (the non-image keys join the flattened conv output) or ``"gated"`` (they also
+        gate each image's last conv channels: gated attention); ``"gated"`` needs a non-image key.
     """
 
     def __init__(
@@ -59,8 +72,11 @@ class CompactCNN(BaseFeaturesExtractor):
         observation_space: gym.Space,
         features_dim: int = 128,
         convs: Sequence[Sequence[int]] = DEFAULT_CONVS,
+        goal_fusion: str = "concat",
     ) -> None:
         super().__init__(observation_space, features_dim)
+        if goal_fusion not in GOAL_FUSIONS:
+            raise ValueError(f"goal_fusion must be one of {GOAL_FUSIONS}, got {goal_fusion!r}")
         if isinstance(observation_space, spaces.Dict):
             subspaces = dict(observation_space.spaces)
         elif isinstance(observation_space, spaces.Box):
@@ -71,21 +87,34 @@ class CompactCNN(BaseFeaturesExtractor):
         self._other_keys = [k for k in subspaces if k not in self._image_keys]
         if not self._image_keys:
             raise ValueError(f"CompactCNN found no image in {observation_space}; use an MLP policy instead")
+        goal_dim = sum(get_flattened_obs_dim(subspaces[k]) for k in self._other_keys)
+        if goal_fusion == "gated" and goal_dim == 0:
+            raise ValueError(f"goal_fusion='gated' needs a non-image key to gate with, got {observation_space}")
+        self.goal_fusion = goal_fusion
         self.cnns = nn.ModuleDict()
+        self.gates = nn.ModuleDict()
         flat = 0
         for key in self._image_keys:
             space = subspaces[key]
-            cnn = conv_stack(space.shape[0], convs)
+            cnn = conv_stack(space.shape[0], convs, flatten=False)
             with torch.no_grad():
-                n = cnn(torch.zeros((1, *space.shape), dtype=torch.float32)).shape[1]
+                shape = cnn(torch.zeros((1, *space.shape), dtype=torch.float32)).shape
             self.cnns[key or "image"] = cnn
-            flat += n
-        flat += sum(get_flattened_obs_dim(subspaces[k]) for k in self._other_keys)
+            if goal_fusion == "gated":
+                self.gates[key or "image"] = nn.Sequential(nn.Linear(goal_dim, shape[1]), nn.Sigmoid())
+            flat += int(shape[1:].numel())
+        flat += goal_dim
         self.linear = nn.Sequential(nn.Linear(flat, features_dim), nn.ReLU())
 
     def forward(self, observations: torch.Tensor | dict[str, torch.Tensor]) -> torch.Tensor:
         if not isinstance(observations, dict):
-            return self.linear(self.cnns["image"](observations))
-        parts = [self.cnns[k](observations[k]) for k in self._image_keys]
-        parts += [observations[k].float().flatten(1) for k in self._other_keys]
-        return self.linear(torch.cat(parts, dim=1))
+            return self.linear(self.cnns["image"](observations).flatten(1))
+        goal = [observations[k].float().flatten(1) for k in self._other_keys]
+        gate_input = torch.cat(goal, dim=1) if goal else None
+        parts = []
+        for key in self._image_keys:
+            maps = self.cnns[key or "image"](observations[key])
+            if gate_input is not None and self.goal_fusion == "gated":
+                maps = maps * self.gates[key or "image"](gate_input)[:, :, None, None]
+            parts.append(maps.flatten(1))
+        return self.linear(torch.cat(parts + goal, dim=1))
