@@ -77,6 +77,7 @@ def all_lanes_run_episodes(actor: Any, venv: VecEnv, episodes: int, *, seed: int
                         "length": int(lengths[i]),
                         "return": float(returns[i]),
                         "unfinished": truncated and cut_at is not None and lengths[i] == cut_at,
+                        "terminated": not truncated,
                     })
                 done_count[i] += 1
                 returns[i] = 0.0

@@ -153,6 +153,9 @@ def test_episodes_the_evaluation_stops_count_as_failures_at_the_full_limit(tmp_p
     assert (everything["n_finished"], everything["n_unfinished"]) == ("3", "6")
     assert (everything["max_episode_steps"], everything["episode_limit"], everything["tight_limit"]) == (
         "40", "20", "10")
+    # Goal 0 ends by termination; the evaluation cuts goals 1 and 2 (truncation).
+    assert [float(rows[g]["terminated_rate"]) for g in ("0", "1", "2")] == [1.0, 0.0, 0.0]
+    assert float(everything["terminated_rate"]) == pytest.approx(1 / 3, abs=1e-6)
 
 
 def test_with_the_full_limit_nothing_is_unfinished_and_success_within_the_tight_limit_differs(
@@ -163,6 +166,41 @@ def test_with_the_full_limit_nothing_is_unfinished_and_success_within_the_tight_
     assert rows["2"]["n_finished"] == "3", "a time-out at the env's own limit is a finished failure"
     assert rows["all"]["n_unfinished"] == "0" and rows["all"]["episode_limit"] == "40"
     assert float(rows["train"]["success_rate"]) == 1.0 and float(rows["train"]["success_tight"]) == 0.5
+    assert float(rows["2"]["terminated_rate"]) == 0.0, "a time-out at the env's own limit is a truncation"
+
+
+class _WrongTouchEnv(_GoalCycleEnv):
+    """Goal 2's episodes terminate after 7 steps without success, as touching the wrong object in a room does."""
+
+    def step(self, action: int) -> tuple[np.ndarray, float, bool, bool, dict]:
+        obs, reward, done, truncated, info = super().step(action)
+        if self._goal == 2 and self._t == 7:
+            done, reward = True, -1.0
+            info.update(is_success=False, sparse_reward=reward)
+        return obs, reward, done, truncated, info
+
+
+_WRONG = "Test/WrongTouch-v0"
+if _WRONG not in gym.registry:
+    gym.register(_WRONG, entry_point=_WrongTouchEnv, max_episode_steps=40)
+
+
+def test_terminated_rate_counts_failed_terminations_so_success_over_it_is_the_touch_accuracy(
+        tmp_path: Path) -> None:
+    split = EvalSplit(_WRONG, {}, "eval", per_goal=True, held_out_kwarg="held_out_goal")
+    evaluator = HeldOutEvaluator(split, {}, max_episode_steps=40, episodes=3, deterministic=False, seed=0,
+                                 csv_path=tmp_path / "eval.csv", tight_limit=10, held_out_goal=2, version=1)
+    try:
+        evaluator.evaluate(_Idle())
+    finally:
+        evaluator.close()
+    with (tmp_path / "eval.csv").open() as f:
+        rows = {row["goal"]: row for row in csv.DictReader(f)}
+    assert (rows["2"]["success_rate"], rows["2"]["terminated_rate"]) == ("0.0", "1.0")
+    assert float(rows["2"]["episode_length"]) == 7.0
+    everything = rows["all"]  # goals 0 and 1 succeed, goal 2 touches the wrong object: accuracy 2/3
+    assert float(everything["terminated_rate"]) == 1.0
+    assert float(everything["success_rate"]) / float(everything["terminated_rate"]) == pytest.approx(2 / 3, abs=1e-5)
 
 
 def test_the_protocol_of_the_mazes_is_bounded_and_the_rooms_keep_their_limit() -> None:

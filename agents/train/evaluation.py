@@ -31,7 +31,11 @@ records (:func:`run_protocol_version`), so one ``eval.csv`` never mixes two.
   ``max_episode_steps`` (so the mean is an upper bound when ``n_unfinished`` > 0);
 * ``return``: mean unshaped return of the steps that ran;
 * ``n_finished`` + ``n_unfinished`` = ``n_episodes``; finished episodes ended by the env (goal, another
-  termination, or its own time limit).
+  termination, or its own time limit);
+* ``terminated_rate``: the share of episodes the env terminated (reached the goal or another terminal state), not
+  truncated. In the object rooms that is the share that touched an object, so ``success_rate / terminated_rate``
+  is the touch accuracy: about 0.5 for a policy that walks into whichever object it meets. Appended last (runs
+  written before it leave it blank in their older rows).
 """
 
 from __future__ import annotations
@@ -63,7 +67,7 @@ __all__ = ["DEFAULT_EPISODE_LIMIT", "DEFAULT_TIGHT_LIMIT", "EVAL_COLUMNS", "EVAL
 #: The first seven are the original columns (other code reads them); the rest came with 20,000-step episodes.
 EVAL_COLUMNS = ("step", "split", "goal", "success_rate", "episode_length", "return", "n_episodes",
                 "success_tight", "episode_length_median", "n_finished", "n_unfinished",
-                "max_episode_steps", "episode_limit", "tight_limit")
+                "max_episode_steps", "episode_limit", "tight_limit", "terminated_rate")
 
 #: Evaluation episodes stop here at the latest: 100× the cross maze's shortest paths, 10× the tight limit, and
 #: a quarter of the paper's 20,000. With the mazes' 12 episodes an evaluation costs at most 60,000 env steps
@@ -319,7 +323,7 @@ def run_episodes(
     env's full one: an episode truncated there is ``unfinished`` (the env did not end it). ``reset_options``: one
     ``options`` dict per env for the seeded reset that starts the call (SB3's ``VecEnv.set_options``); None:
     none. Returns one dict per episode: ``goal`` (``info["goal_index"]``), ``success``, ``length`` (steps run),
-    the unshaped ``return``, and ``unfinished``.
+    the unshaped ``return``, ``unfinished`` and ``terminated`` (the env ended it by termination, not truncation).
 
     Cost: a lane (env) that has run its episodes is not stepped again where the venv is a ``DummyVecEnv``, whose
     envs step one by one (:func:`_step_lanes`; any other VecEnv steps all lanes until the slowest is done), so
@@ -378,6 +382,7 @@ def run_episodes(
                     "length": int(lengths[i]),
                     "return": float(returns[i]),
                     "unfinished": truncated and cut_at is not None and lengths[i] == cut_at,
+                    "terminated": not truncated,
                 })
                 done_count[i] += 1
                 returns[i] = 0.0
@@ -465,6 +470,7 @@ def _summary(step: int, split: str, goal: str, episodes: list[dict[str, Any]], l
         "max_episode_steps": full,
         "episode_limit": limits.episode_limit,
         "tight_limit": tight,
+        "terminated_rate": round(float(np.mean([bool(e.get("terminated", False)) for e in episodes])), 6),
     }
 
 
