@@ -191,3 +191,16 @@ def test_the_starvation_diagnostics_are_training_curves(tmp_path: Path, capsys: 
     out = tmp_path / "diag.png"
     assert cli_main(["curves", str(run_dir), "--out", str(out), "--metric", "goal_arrivals"]) == 0
     assert out.is_file() and "goal_arrivals" in out.with_suffix(".csv").read_text()
+
+
+def test_terminated_rate_is_an_eval_curve_and_rows_written_before_it_are_skipped(tmp_path: Path) -> None:
+    run_dir = fake_run(tmp_path, "default", 0, [(100, 0.1)], [])
+    with (run_dir / "eval.csv").open("w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["step", "split", "goal", "success_rate", "terminated_rate"])
+        w.writerows([[0, "unseen", "all", 0.2, ""], [100, "unseen", "all", 0.4, 0.9], [200, "unseen", "all", 0.5, 1.0]])
+    run = load_run(run_dir, metrics=["terminated_rate"])
+    steps, values = run.curve("terminated_rate", "eval")
+    np.testing.assert_array_equal(steps, [100, 200])  # the blank row of an older writer is not read as 0
+    np.testing.assert_array_equal(values, [0.9, 1.0])
+    assert ("terminated_rate", "train") not in run.curves

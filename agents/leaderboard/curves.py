@@ -62,6 +62,8 @@ METRICS: dict[str, Metric] = {
     "episode_length": Metric("rollout/ep_len_mean", "episode_length", "mean episode length (steps)", False),
     "episode_length_median": Metric(None, "episode_length_median", "median episode length (steps)", False),
     "return": Metric("rollout/ep_rew_mean", "return", "unshaped return", False),
+    # In the object rooms: the share of evaluation episodes that touched an object (either one).
+    "terminated_rate": Metric(None, "terminated_rate", "share of episodes the env terminated", True),
     # Diagnostics that tell a reward-starved run from a learning one (TrainingDiagnostics, SB3's logger).
     "goal_arrivals": Metric("diagnostics/goal_arrivals", None, "training goal arrivals so far", False),
     "shaping_nonzero": Metric("diagnostics/shaping_nonzero", None, "fraction of steps with non-zero shaping", True),
