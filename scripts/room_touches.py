@@ -10,7 +10,7 @@ in, so the rooms' success is capped near 0.5 until the policy uses its goal inpu
   step): ``R = 10.1 s - 0.9 w - 0.1 - 0.01 L``.
 * ``flip CHECKPOINT.zip --env ID``: the checkpoint plays the same seeded episodes twice, once with the true goal
   and once with it flipped (card <-> skull). A policy that ignores its goal touches the card equally often under
-  either goal.
+  either goal, and the true target in the same share of its touches under either.
 
     python scripts/room_touches.py table results/tuning-maze/runs-K-room/*
     python scripts/room_touches.py flip runs/K-room/Tolman-RoomSeen-v0__default__sparse__s3/checkpoints/step_150528.zip
@@ -86,10 +86,17 @@ def flip(checkpoint: Path, env_id: str, episodes: int, seed: int) -> None:
 
     for flipped in (False, True):
         counts = Counter(play(seed + i, flipped) for i in range(episodes))
-        card_given = [counts[(g, "card")] / max(1, counts[(g, "card")] + counts[(g, "skull")]) for g in (0, 1)]
+        # The true target's kind is in each key, so the two passes are scored alike: a policy that uses its goal
+        # touches the true target above half the time with the true goal and below half with the flipped one.
+        hits = counts[(0, "card")] + counts[(1, "skull")]
+        touched = hits + counts[(0, "skull")] + counts[(1, "card")]
+        share = "no touches"
+        if touched:
+            low, high = clopper_pearson(hits / touched, touched)
+            share = f"{hits / touched:.2f} [{low:.2f}, {high:.2f}]"
         label = "flipped goal" if flipped else "true goal"
-        print(f"{checkpoint}: {label}: P(card | touched, target card) {card_given[0]:.2f}, "
-              f"P(card | touched, target skull) {card_given[1]:.2f}; {dict(sorted(counts.items()))}")
+        print(f"{checkpoint}: {label}: true target touched in {hits} of {touched} touches ({share}), "
+              f"nothing in {episodes - touched}; {dict(sorted(counts.items()))}")
 
 
 def main() -> None:
