@@ -88,6 +88,8 @@ class FourObjectsEnv(ObjectRoomEnv):
     ## Episode End
     Termination on touching any object (agent and object discs overlap). Truncation after ``max_episode_steps``
     (registry): 25 steps for Levels 1 and 2, 37 for Level 3, the paper's.
+    ``info["touched"]`` names the object the agent touches (its ``goal`` index), -1 for none: what
+    ``tolman probe goal-use`` scores.
 
     ## Arguments
     * ``level``: 1, 2 or 3 (the registered ids set it).

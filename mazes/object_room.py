@@ -45,15 +45,26 @@ class ObjectRoomEnv(TolmanEnv):
         return [{"wall": wall, "floor": self._floor, "white": ("decor", "white"),
                  "skull_face": ("decor", "skull_face")} for wall in self._walls]
 
-    def _task(self, x: float, y: float) -> tuple[float, bool, bool]:
+    def _touched(self, x: float, y: float) -> int:
+        """The index (``goal_index`` order) of the object an agent at ``(x, y)`` touches, -1 for none."""
         ep = self._episode
         assert ep is not None
         reach = self.motion.radius + self.OBJECT_RADIUS
         for kind, (ox, oy) in enumerate(ep.extra["objects"]):
             if (x - ox) ** 2 + (y - oy) ** 2 < reach * reach:
-                hit = kind == ep.goal_index
-                return (self.success_reward if hit else self.wrong_reward) - self.living_penalty, True, hit
-        return -self.living_penalty, False, False
+                return kind
+        return -1
+
+    def _task(self, x: float, y: float) -> tuple[float, bool, bool]:
+        kind = self._touched(x, y)
+        if kind < 0:
+            return -self.living_penalty, False, False
+        hit = kind == self._episode.goal_index  # type: ignore[union-attr]  (_touched asserted the episode)
+        return (self.success_reward if hit else self.wrong_reward) - self.living_penalty, True, hit
+
+    def _extra_info(self) -> dict[str, Any]:
+        # Which object ended the episode: what the goal-use probe scores (tolman probe goal-use).
+        return {"touched": self._touched(self._x, self._y)}
 
     def _timeout_penalty(self) -> float:
         return self.timeout_penalty

@@ -64,6 +64,8 @@ class TwoObjectRoomEnv(ObjectRoomEnv):
     ## Episode End
     Termination on touching either object (agent and object discs overlap). Truncation after
     ``max_episode_steps = 50`` steps (registry), as in the paper.
+    ``info["touched"]`` names the object the agent touches (its ``goal`` index), -1 for none: what
+    ``tolman probe goal-use`` scores.
 
     ## Arguments
     * ``wall_set``: ``"seen"`` or ``"unseen"``.

@@ -157,6 +157,17 @@ def _actions(args: argparse.Namespace) -> int:
     return 0
 
 
+def _goal_use(args: argparse.Namespace) -> int:
+    from tolman.probes import goal_use as goal_use_probe
+
+    for run in _runs(args):
+        rows = goal_use_probe.probe(run, args.checkpoints, episodes=args.episodes, seed=args.seed, split=args.split,
+                                    progress=_progress(args))
+        _print(f"{run.name}: wrote {run.probe_dir / goal_use_probe.CSV} (touches on the true target, true goal vs "
+               f"shifted goal)", rows, ("step", "goal_shift", "n_touched", "true_share", "goal_use"))
+    return 0
+
+
 def _heatmap(args: argparse.Namespace) -> int:
     from tolman.probes import heatmap as heatmap_probe
 
@@ -367,6 +378,13 @@ def add_probe_parser(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument("--episodes", type=int, default=3, help="rollout episodes per checkpoint (default 3)")
     _split(p, "train")
     p.set_defaults(func=_actions)
+
+    p = parsers["goal-use"] = sub.add_parser(
+        "goal-use", help="does the policy act on its goal: touches with the true and a shifted goal (object rooms)")
+    _common(p)
+    p.add_argument("--episodes", type=int, default=100, help="episodes per checkpoint and pass (default 100)")
+    _split(p, "train")
+    p.set_defaults(func=_goal_use)
 
     p = parsers["heatmap"] = sub.add_parser("heatmap", help="occupancy, frequent paths and arm choice on the map")
     _common(p)

@@ -3,7 +3,7 @@ and the other subcommands do not pay for the probes' imports)."""
 
 from __future__ import annotations
 
-__all__ = ["ACTIONS_CSV", "CHOICE_CSV", "FINAL_EVAL_CSV", "MAP_DECODING_CSV", "RHO", "RNN_DISTANCE_CSV",
+__all__ = ["ACTIONS_CSV", "CHOICE_CSV", "FINAL_EVAL_CSV", "GOAL_USE_CSV", "MAP_DECODING_CSV", "RHO", "RNN_DISTANCE_CSV",
            "SHARPNESS_CSV", "TERMS"]
 
 #: Loss terms of the frozen-batch PPO objective: ``loss = policy_loss + vf_coef·value_loss − ent_coef·entropy``.
@@ -20,3 +20,4 @@ ACTIONS_CSV = "action_frequency.csv"
 MAP_DECODING_CSV = "map_decoding.csv"
 CHOICE_CSV = "choice.csv"
 FINAL_EVAL_CSV = "final_eval.csv"
+GOAL_USE_CSV = "goal_use.csv"

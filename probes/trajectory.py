@@ -49,6 +49,8 @@ class Episode:
     goal_pos: list[np.ndarray]
     end_position: np.ndarray
     success: bool
+    #: The env's ``info`` at the episode's last step (e.g. the rooms' ``touched`` object).
+    end_info: dict[str, Any] = field(default_factory=dict)
 
     @property
     def length(self) -> int:
@@ -249,6 +251,7 @@ def play_episodes(agent: Agent | ExternalAgent, env: gym.Env, n_episodes: int, s
                 break
         ep.end_position = np.asarray(info["agent_pos"], dtype=np.float64)
         ep.success = bool(info.get("is_success", False))
+        ep.end_info = info
         episodes.append(ep)
         if stop is not None and stop(episodes):
             break

@@ -322,7 +322,8 @@ def test_sweep_probes_are_the_probe_modules_functions_and_csvs(tmp_path: Path) -
     from tolman.agents.sweep.probes import _PROBES, SWEEP_PROBES, run_probes
     from tolman.references import import_reference
 
-    assert set(SWEEP_PROBES) == {"sharpness", "rnn-distance", "actions", "map-decoding", "choice", "final-eval"}
+    assert set(SWEEP_PROBES) == {"sharpness", "rnn-distance", "actions", "map-decoding", "choice", "final-eval",
+                                 "goal-use"}
     for name, csv in SWEEP_PROBES.items():
         module = importlib.import_module(f"tolman.probes.{name.replace('-', '_')}")
         function = import_reference(_PROBES[name][0], "probe")

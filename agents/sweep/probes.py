@@ -24,6 +24,7 @@ from tolman.probes.defaults import (
     ACTIONS_CSV,
     CHOICE_CSV,
     FINAL_EVAL_CSV,
+    GOAL_USE_CSV,
     MAP_DECODING_CSV,
     RNN_DISTANCE_CSV,
     SHARPNESS_CSV,
@@ -42,6 +43,7 @@ _PROBES: dict[str, tuple[str, str]] = {
     "map-decoding": ("tolman.probes.map_decoding:probe", MAP_DECODING_CSV),
     "choice": ("tolman.probes.choice:probe_rows", CHOICE_CSV),  # Detour, Shortcut, CrossMaze: the first choice
     "final-eval": ("tolman.probes.final_eval:probe", FINAL_EVAL_CSV),  # the run's large final evaluation
+    "goal-use": ("tolman.probes.goal_use:probe", GOAL_USE_CSV),  # the object rooms: does the policy use its goal
 }
 #: ``tolman probe`` name -> the CSV it writes into ``RUN_DIR/probes/``.
 SWEEP_PROBES: dict[str, str] = {name: csv for name, (_, csv) in _PROBES.items()}

@@ -1,0 +1,112 @@
+"""The goal-use probe: the rooms' ``info["touched"]``, the goal-shift wrapper and the scoring of both passes."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import tolman  # noqa: F401  (registers the ids)
+from tolman.probes.goal_use import GoalShift, goal_use, score
+from tolman.probes.loader import ProbeRun
+from tolman.probes.trajectory import Episode
+
+ROOMS = ["Tolman/RoomSeen-v0", "Tolman/FourObjects-Level1-v0"]
+
+
+def _walk_into(env: gym.Env, kind: int) -> tuple[float, dict]:
+    """Put the agent 0.5 m west of object ``kind``, facing it, and step forward into it."""
+    room = env.unwrapped
+    ox, oy = room._episode.extra["objects"][kind]
+    room._x, room._y, room._yaw = ox - 0.5, oy, 0.0
+    _, reward, terminated, truncated, info = env.step(0)
+    assert terminated and not truncated
+    return reward, info
+
+
+@pytest.mark.parametrize("env_id", ROOMS)
+def test_touched_names_the_object_that_ended_the_episode(env_id: str) -> None:
+    env = gym.make(env_id, obs_width=16, obs_height=16)
+    n_objects = 0
+    try:
+        for seed in range(3):
+            _, info = env.reset(seed=seed)
+            assert info["touched"] == -1
+            n_objects = len(env.unwrapped._episode.extra["objects"])
+            for kind in range(n_objects):
+                env.reset(seed=seed)
+                goal = env.unwrapped._episode.goal_index
+                reward, info = _walk_into(env, kind)
+                assert info["touched"] == kind
+                assert info["is_success"] == (kind == goal) and (reward > 0) == (kind == goal)
+    finally:
+        env.close()
+    assert n_objects == (2 if "Room" in env_id else 4)
+
+
+@pytest.mark.parametrize("env_id", ROOMS)
+def test_goal_shift_shows_the_next_goal_and_the_env_pays_the_true_one(env_id: str) -> None:
+    plain, shifted = gym.make(env_id, obs_width=16, obs_height=16), GoalShift(gym.make(env_id, obs_width=16,
+                                                                                      obs_height=16), 1)
+    try:
+        n = shifted.n_goals
+        for seed in range(4):
+            obs, info = plain.reset(seed=seed)
+            shown, shown_info = shifted.reset(seed=seed)
+            assert int(shown["goal"]) == (int(obs["goal"]) + 1) % n
+            assert shown_info["goal_index"] == info["goal_index"] == int(obs["goal"])
+            np.testing.assert_array_equal(shown["image"], obs["image"])
+            target = info["goal_index"]
+            reward, step_info = _walk_into(shifted, target)
+            assert step_info["is_success"] and reward > 0, "the env still pays for the true target"
+    finally:
+        plain.close()
+        shifted.close()
+
+
+def test_goal_shift_refuses_an_env_without_a_discrete_goal() -> None:
+    env = gym.make("Tolman/CrossMaze-v0", obs_width=16, obs_height=16)
+    try:
+        with pytest.raises(ValueError, match="goal-use needs a Dict observation with a Discrete 'goal' key"):
+            GoalShift(env, 1)
+    finally:
+        env.close()
+
+
+def test_goal_use_refuses_a_maze_run_before_playing(tmp_path: Path) -> None:
+    run = ProbeRun(tmp_path, {"env": {"id": "Tolman/CrossMaze-v0", "kwargs": {"obs_width": 16, "obs_height": 16}}},
+                   [])
+    with pytest.raises(ValueError, match="goal-use needs a Dict observation"):
+        goal_use(run, [0], episodes=2, progress=False)
+    assert not (tmp_path / "probes").exists()
+
+
+def _episodes(outcomes: list[tuple[int, int]]) -> list[Episode]:
+    """Episodes from (true goal, touched object) pairs."""
+    return [Episode([], [0], [np.zeros(2)], [0.0], [goal], [np.zeros(2)], np.zeros(2), touched == goal,
+                    {"touched": touched}) for goal, touched in outcomes]
+
+
+def test_a_goal_blind_policy_scores_zero_and_a_goal_follower_one() -> None:
+    layouts = [(0, 0), (1, 0), (0, 1), (1, 1), (0, 0), (1, -1)]  # true goal, object met first (-1: nothing)
+    blind = score(100, 2, _episodes(layouts), _episodes(layouts))  # the same touches under either goal
+    assert [r["goal_shift"] for r in blind] == [0, 1]
+    assert blind[0]["n_touched"] == 5 and blind[0]["true_target"] == 3 and blind[0]["goal_use"] == 0.0
+    assert blind[0]["true_share"] == blind[1]["true_share"] == pytest.approx(0.6)
+    assert blind[0]["true_share_ci_low"] < 0.6 < blind[0]["true_share_ci_high"]
+    # A follower touches the shown target: the true one with the true goal, the other one when shifted.
+    follower = score(100, 2, _episodes([(g, g) for g, _ in layouts]),
+                     _episodes([(g, (g + 1) % 2) for g, _ in layouts]))
+    assert follower[0]["goal_use"] == 1.0 and follower[1]["shown_share"] == 1.0 and follower[1]["true_share"] == 0.0
+    # Four objects: the shifted goal points at object (g + 1) mod 4.
+    four = score(0, 4, _episodes([(3, 3), (2, 2)]), _episodes([(3, 0), (2, 3)]))
+    assert four[1]["shown_target"] == 2 and four[0]["goal_use"] == 1.0
+
+
+def test_a_pass_without_touches_has_no_share() -> None:
+    rows = score(0, 2, _episodes([(0, -1), (1, -1)]), _episodes([(0, 1)]))
+    assert rows[0]["n_touched"] == 0 and rows[0]["true_share"] is None and rows[0]["goal_use"] is None
+    assert math.isclose(rows[1]["true_share"], 0.0)
