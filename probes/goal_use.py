@@ -122,7 +122,8 @@ def goal_use(run: ProbeRun, steps: Sequence[int], *, episodes: int = 100, seed: 
 
 
 def plot(path: Path, run: ProbeRun, rows: Sequence[dict[str, Any]], n_goals: int) -> Path:
-    """True-target share of the touches per checkpoint, true and shifted goal, with their exact 95 % intervals."""
+    """True-target share of the touches per checkpoint, true and shifted goal, with their exact 95 % intervals, and
+    the share of episodes that touched anything."""
     fig, ax = plt.subplots(figsize=(6.4, 3.6))
     for shift, label, colour in ((0, "true goal shown", "tab:blue"), (1, "goal shifted by one", "tab:orange")):
         mine = [r for r in rows if r["goal_shift"] == shift and r["true_share"] is not None]
@@ -130,13 +131,16 @@ def plot(path: Path, run: ProbeRun, rows: Sequence[dict[str, Any]], n_goals: int
         ax.plot(steps, [r["true_share"] for r in mine], marker="o", markersize=3, color=colour, label=label)
         ax.fill_between(steps, [r["true_share_ci_low"] for r in mine], [r["true_share_ci_high"] for r in mine],
                         color=colour, alpha=0.15)
+    touching = [r for r in rows if r["goal_shift"] == 0]
+    ax.plot([r["step"] for r in touching], [r["n_touched"] / r["n_episodes"] for r in touching], color="grey",
+            linestyle="--", linewidth=1, label="episodes with a touch (true goal)")
     ax.axhline(1 / n_goals, color="grey", linestyle=":", label=f"chance (1/{n_goals})")
     mark_transitions(ax, run.transitions(), "black")
     ax.set_xlabel("env steps (checkpoint)")
-    ax.set_ylabel("touches on the true target")
+    ax.set_ylabel("true target / touches (dashed: touches / episodes)", fontsize=8)
     ax.set_ylim(0, 1)
     n = rows[0]["n_episodes"] if rows else 0
-    ax.set_title(f"{run.label}: goal use, {n} episodes per checkpoint and pass", fontsize=10)
+    ax.set_title(f"{run.label}\ngoal use: {n} episodes per checkpoint and pass", fontsize=8)
     ax.legend(fontsize=7, loc="lower right")
     fig.tight_layout()
     return save_figure(fig, path)

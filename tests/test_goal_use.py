@@ -110,3 +110,13 @@ def test_a_pass_without_touches_has_no_share() -> None:
     rows = score(0, 2, _episodes([(0, -1), (1, -1)]), _episodes([(0, 1)]))
     assert rows[0]["n_touched"] == 0 and rows[0]["true_share"] is None and rows[0]["goal_use"] is None
     assert math.isclose(rows[1]["true_share"], 0.0)
+
+
+def test_the_plot_is_written_from_the_rows(tmp_path: Path) -> None:
+    from tolman.probes.goal_use import plot
+
+    run = ProbeRun(tmp_path, {"env": {"id": "Tolman/RoomSeen-v0", "kwargs": {}}, "run_name": "r"}, [])
+    rows = score(0, 2, _episodes([(0, 0), (1, 0)]), _episodes([(0, 1), (1, 1)]))
+    rows += score(100, 2, _episodes([(0, 0), (1, -1)]), _episodes([(0, 0)]))
+    out = plot(tmp_path / "goal_use.png", run, rows, 2)
+    assert out.is_file() and out.stat().st_size > 0
