@@ -8,9 +8,12 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 import pytest
+from test_leaderboard import fake_run
 
 import tolman  # noqa: F401  (registers the ids)
-from tolman.probes.goal_use import GoalShift, goal_use, score
+from tolman.agents.leaderboard.tables import GOAL_USE_COLUMNS, build_board, collect
+from tolman.agents.rundir.files import atomic_write_csv
+from tolman.probes.goal_use import COLUMNS, GoalShift, goal_use, score
 from tolman.probes.loader import ProbeRun
 from tolman.probes.trajectory import Episode
 
@@ -120,3 +123,20 @@ def test_the_plot_is_written_from_the_rows(tmp_path: Path) -> None:
     rows += score(100, 2, _episodes([(0, 0), (1, -1)]), _episodes([(0, 0)]))
     out = plot(tmp_path / "goal_use.png", run, rows, 2)
     assert out.is_file() and out.stat().st_size > 0
+
+
+def test_the_leaderboard_reads_goal_use_at_the_final_step_only(tmp_path: Path) -> None:
+    blind = _episodes([(0, 0), (1, 0)])
+    follower = (_episodes([(0, 0), (1, 1)]), _episodes([(0, 1), (1, 0)]))
+    for seed, passes in enumerate([(blind, blind), follower, follower]):
+        run = fake_run(tmp_path / "runs", "dense", seed, [0.0, 0.5], steps=100)
+        atomic_write_csv(run / "probes" / "goal_use.csv", score(50, 2, *follower) + score(100, 2, *passes), COLUMNS)
+    stale = fake_run(tmp_path / "runs", "sparse", 0, [0.0, 0.5], steps=100)
+    atomic_write_csv(stale / "probes" / "goal_use.csv", score(50, 2, *follower), COLUMNS)  # an earlier checkpoint
+    runs, _ = collect([tmp_path / "runs"])
+    by = {(r["schedule"], r["seed"]): r for r in runs}
+    assert (by[("dense", 0)]["goal_use"], by[("dense", 0)]["goal_use_n_touched"]) == (0.0, 2)
+    assert by[("dense", 1)]["goal_use"] == 1.0
+    assert all(by[("sparse", 0)][c] is None for c in GOAL_USE_COLUMNS)
+    board = {(r["schedule"], r["metric"]): r for r in build_board(runs, reps=200).rows}
+    assert board[("dense", "goal_use")]["n_runs"] == 3 and ("sparse", "goal_use") not in board

@@ -68,10 +68,11 @@ def test_clopper_pearson_known_values() -> None:
 
 
 def test_runs_csv_gets_the_exact_intervals_last(tmp_path: Path) -> None:
-    from tolman.agents.leaderboard.tables import CP_COLUMNS, FINAL_EVAL_COLUMNS, RUN_COLUMNS, collect
+    from tolman.agents.leaderboard.tables import CP_COLUMNS, FINAL_EVAL_COLUMNS, GOAL_USE_COLUMNS, RUN_COLUMNS, collect
 
-    # appended (then the final evaluation's): every earlier column reads as before
-    assert RUN_COLUMNS[-len(CP_COLUMNS) - len(FINAL_EVAL_COLUMNS):] == (*CP_COLUMNS, *FINAL_EVAL_COLUMNS)
+    # appended (then the final evaluation's, then goal use's): every earlier column reads as before
+    appended = (*CP_COLUMNS, *FINAL_EVAL_COLUMNS, *GOAL_USE_COLUMNS)
+    assert RUN_COLUMNS[-len(appended):] == appended
     fake_run(tmp_path, "dense", 0, [0.0, 0.75])  # 12 episodes: 9 successes, success_tight 0.375 (4.5: no interval)
     (row,), _ = collect([tmp_path])
     assert (row["success_rate_ci_low"], row["success_rate_ci_high"]) == clopper_pearson(9 / 12, 12)

@@ -40,9 +40,10 @@ from tolman.agents.rundir.results import EVAL_METRICS, RunResults, find_run_dirs
 from tolman.registry import variant_kwargs as registry_variant_kwargs
 from tolman.schedules import is_sparse_to_dense
 
-__all__ = ["BOARD_COLUMNS", "CP_COLUMNS", "CURVE_COLUMNS", "FINAL_EVAL_COLUMNS", "METRICS", "POI_COLUMNS",
+__all__ = ["BOARD_COLUMNS", "CP_COLUMNS", "CURVE_COLUMNS", "FINAL_EVAL_COLUMNS", "GOAL_USE_COLUMNS", "METRICS",
+           "POI_COLUMNS",
            "RUN_COLUMNS", "Board", "build_board", "cell_key", "clopper_pearson", "code_version", "collect",
-           "final_eval_columns", "is_s2d", "run_row",
+           "final_eval_columns", "goal_use_columns", "is_s2d", "run_row",
            "schedule_order", "variant_kwargs"]
 
 #: Exact (Clopper–Pearson) 95 % intervals of a run's final success rates (:func:`clopper_pearson`); appended last,
@@ -51,19 +52,22 @@ CP_COLUMNS = ("success_rate_ci_low", "success_rate_ci_high", "success_tight_ci_l
 #: Metric -> direction: +1 higher is better, -1 lower is better, 0 no direction (no probability of improvement).
 METRICS: dict[str, int] = {"success_rate": 1, "success_tight": 1, "success_auc": 1, "episode_length": -1,
                            "episode_length_median": -1, "return": 1, "sharpness": 0, "map_choice_rate": 1,
-                           "final_eval_success": 1}
+                           "final_eval_success": 1, "goal_use": 1}
 #: ``tolman probe final-eval``'s figure of the run (:func:`final_eval_columns`): its success within the cap over
 #: ``final_eval_n`` episodes of its primary goal group at its final step, with the exact 95 % interval; appended
 #: after :data:`CP_COLUMNS`, so every earlier column of runs.csv reads as before.
 FINAL_EVAL_COLUMNS = ("final_eval_success", "final_eval_n", "final_eval_limit", "final_eval_ci_low",
                       "final_eval_ci_high")
-_RUN_METRICS = tuple(m for m in METRICS if m not in FINAL_EVAL_COLUMNS)
+#: ``tolman probe goal-use``'s figure of the run (:func:`goal_use_columns`, the object rooms): ``goal_use`` at the
+#: final checkpoint and the touches of its true-goal pass; appended last.
+GOAL_USE_COLUMNS = ("goal_use", "goal_use_n_touched")
+_RUN_METRICS = tuple(m for m in METRICS if m not in FINAL_EVAL_COLUMNS + GOAL_USE_COLUMNS)
 RUN_COLUMNS = ("run", "run_dir", "status", "env", "kwargs", "split", "recipe", "schedule", "stages", "switch_steps",
                "switched_at", "seed", "steps", "num_timesteps", "max_episode_steps", "eval_protocol", "final_step",
                "n_episodes",
                "n_unfinished", *_RUN_METRICS, "map_choice_n", "wall_s", "code_version", "git_sha", "git_dirty",
                "tolman_version",
-               *COPY_COLUMNS, *CP_COLUMNS, *FINAL_EVAL_COLUMNS)
+               *COPY_COLUMNS, *CP_COLUMNS, *FINAL_EVAL_COLUMNS, *GOAL_USE_COLUMNS)
 BOARD_COLUMNS = ("env", "kwargs", "split", "recipe", "schedule", "steps", "n_runs", "n_incomplete", "metric", "iqm",
                  "mean", "ci_low", "ci_high")
 POI_COLUMNS = ("env", "kwargs", "split", "recipe", "steps", "metric", "method", "baseline", "n_method", "n_baseline",
@@ -225,6 +229,19 @@ def final_eval_columns(results: RunResults) -> dict[str, Any]:
             "final_eval_ci_high": to_float(row.get("success_ci_high"))}
 
 
+def goal_use_columns(results: RunResults) -> dict[str, Any]:
+    """:data:`GOAL_USE_COLUMNS` from ``probes/goal_use.csv`` (``tolman probe goal-use``): the true-goal pass's row at
+    the run's final step; empty without one (an earlier checkpoint's figure is not the run's)."""
+    rows = read_csv(Path(results.run_dir) / "probes" / "goal_use.csv")
+    mine = [r for r in rows if to_float(r.get("goal_shift")) == 0 and results.final_step is not None
+            and to_float(r.get("step")) == results.final_step]
+    if not mine:
+        return dict.fromkeys(GOAL_USE_COLUMNS)
+    touched = to_float(mine[-1].get("n_touched"))
+    return {"goal_use": to_float(mine[-1].get("goal_use")),
+            "goal_use_n_touched": None if touched is None else int(touched)}
+
+
 def clopper_pearson(rate: float | None, n: int | None) -> tuple[float | None, float | None]:
     """The exact binomial (Clopper–Pearson) 95 % interval of a success rate observed over ``n`` episodes
     (``scipy.stats.binomtest(k, n).proportion_ci(method="exact")``, ``k = rate · n``); ``(None, None)`` without a
@@ -270,7 +287,7 @@ def run_row(results: RunResults) -> dict[str, Any]:
         "wall_s": _wall_s(m),
         "code_version": code_version(m), "git_sha": git.get("sha"), "git_dirty": git.get("dirty"),
         "tolman_version": (m.get("versions") or {}).get("tolman"), **_cp_columns(results),
-        **final_eval_columns(results),
+        **final_eval_columns(results), **goal_use_columns(results),
     }
     return row
 
