@@ -110,11 +110,12 @@ class CompactCNN(BaseFeaturesExtractor):
         if not isinstance(observations, dict):
             return self.linear(self.cnns["image"](observations).flatten(1))
         goal = [observations[k].float().flatten(1) for k in self._other_keys]
-        gate_input = torch.cat(goal, dim=1) if goal else None
+        # "gated" has a non-image key (checked in __init__); concat never builds the gate's input.
+        gate_input = torch.cat(goal, dim=1) if self.goal_fusion == "gated" else None
         parts = []
         for key in self._image_keys:
-            maps = self.cnns[key or "image"](observations[key])
-            if gate_input is not None and self.goal_fusion == "gated":
-                maps = maps * self.gates[key or "image"](gate_input)[:, :, None, None]
+            maps = self.cnns[key](observations[key])
+            if gate_input is not None:
+                maps = maps * self.gates[key](gate_input)[:, :, None, None]
             parts.append(maps.flatten(1))
         return self.linear(torch.cat(parts + goal, dim=1))
