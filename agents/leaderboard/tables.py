@@ -25,7 +25,7 @@ from __future__ import annotations
 import datetime as dt
 import json
 from collections import defaultdict
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -216,12 +216,9 @@ def final_eval_columns(results: RunResults) -> dict[str, Any]:
     primary goal group at the run's final evaluation step; empty without one. A final evaluation of an earlier
     checkpoint is not the run's final figure, so it is not read as one."""
     # The file's name is spelled here, not imported from tolman.probes (torch): the leaderboard is a layer below.
-    rows = read_csv(Path(results.run_dir) / "probes" / "final_eval.csv")
-    mine = [r for r in rows if r.get("goal") == results.goal and results.final_step is not None
-            and to_float(r.get("step")) == results.final_step]
-    if not mine:
+    row = _probe_row_at_final_step(results, "final_eval.csv", lambda r: r.get("goal") == results.goal)
+    if row is None:
         return dict.fromkeys(FINAL_EVAL_COLUMNS)
-    row = mine[-1]
     n, limit = to_float(row.get("n_episodes")), to_float(row.get("episode_limit"))
     return {"final_eval_success": to_float(row.get("success_rate")), "final_eval_n": None if n is None else int(n),
             "final_eval_limit": None if limit is None else int(limit),
@@ -232,14 +229,22 @@ def final_eval_columns(results: RunResults) -> dict[str, Any]:
 def goal_use_columns(results: RunResults) -> dict[str, Any]:
     """:data:`GOAL_USE_COLUMNS` from ``probes/goal_use.csv`` (``tolman probe goal-use``): the true-goal pass's row at
     the run's final step; empty without one (an earlier checkpoint's figure is not the run's)."""
-    rows = read_csv(Path(results.run_dir) / "probes" / "goal_use.csv")
-    mine = [r for r in rows if to_float(r.get("goal_shift")) == 0 and results.final_step is not None
-            and to_float(r.get("step")) == results.final_step]
-    if not mine:
+    row = _probe_row_at_final_step(results, "goal_use.csv", lambda r: to_float(r.get("goal_shift")) == 0)
+    if row is None:
         return dict.fromkeys(GOAL_USE_COLUMNS)
-    touched = to_float(mine[-1].get("n_touched"))
-    return {"goal_use": to_float(mine[-1].get("goal_use")),
-            "goal_use_n_touched": None if touched is None else int(touched)}
+    touched = to_float(row.get("n_touched"))
+    return {"goal_use": to_float(row.get("goal_use")), "goal_use_n_touched": None if touched is None else int(touched)}
+
+
+def _probe_row_at_final_step(results: RunResults, name: str, keep: Callable[[dict[str, str]], bool]
+                             ) -> dict[str, str] | None:
+    """The last row of ``probes/NAME`` at the run's final step that ``keep`` accepts; None without one (a probe of
+    an earlier checkpoint is not the run's figure)."""
+    if results.final_step is None:
+        return None
+    mine = [r for r in read_csv(Path(results.run_dir) / "probes" / name)
+            if keep(r) and to_float(r.get("step")) == results.final_step]
+    return mine[-1] if mine else None
 
 
 def clopper_pearson(rate: float | None, n: int | None) -> tuple[float | None, float | None]:
