@@ -23,7 +23,8 @@ from torch import nn
 
 from tolman.probes.loader import Agent
 
-__all__ = ["SegmentLayout", "actor_states", "extract_features", "lstm_states", "obs_slice", "segment_layout"]
+__all__ = ["SegmentLayout", "actor_states", "critic_values", "extract_features", "lstm_states", "obs_slice",
+           "segment_layout"]
 
 #: Observations per CNN call: bounds memory on long trajectories without costing speed.
 CHUNK = 1024
@@ -171,3 +172,24 @@ def actor_states(agent: Agent, obs: np.ndarray | dict[str, np.ndarray],
     """The actor LSTM's ``(h, c)``, each ``(T, layers, hidden)``, over a stored trajectory."""
     agent.model.policy.set_training_mode(False)
     return lstm_states(agent.model.policy.lstm_actor, extract_features(agent, obs), episode_starts)
+
+
+def critic_values(agent: Agent, obs: np.ndarray | dict[str, np.ndarray], episode_starts: np.ndarray) -> np.ndarray:
+    """The critic's ``V(s)`` ``(T,)`` at every step of a stored trajectory, in the critic's own units (a
+    reward-normalised run's are normalised), as the policy's ``forward`` computes them step by step.
+
+    sb3-contrib's critic takes one of three paths: an LSTM of its own (``enable_critic_lstm``), the actor's LSTM
+    output (``shared_lstm``), or no LSTM (a feed-forward ``critic`` layer on the features); each is replayed here.
+    """
+    policy = agent.model.policy
+    policy.set_training_mode(False)
+    with torch.no_grad():
+        if policy.shared_lstm:  # the value head reads the actor's LSTM output, run on the actor's features
+            latent = lstm_states(policy.lstm_actor, extract_features(agent, obs), episode_starts)[0][:, -1]
+        elif policy.lstm_critic is not None:
+            features = extract_features(agent, obs, critic=True)
+            latent = lstm_states(policy.lstm_critic, features, episode_starts)[0][:, -1]
+        else:
+            latent = policy.critic(extract_features(agent, obs, critic=True))
+        values = policy.value_net(policy.mlp_extractor.forward_critic(latent))
+    return values.reshape(-1).numpy().astype(np.float64)

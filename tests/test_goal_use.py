@@ -140,3 +140,57 @@ def test_the_leaderboard_reads_goal_use_at_the_final_step_only(tmp_path: Path) -
     assert all(by[("sparse", 0)][c] is None for c in GOAL_USE_COLUMNS)
     board = {(r["schedule"], r["metric"]): r for r in build_board(runs, reps=200).rows}
     assert board[("dense", "goal_use")]["n_runs"] == 3 and ("sparse", "goal_use") not in board
+
+
+def test_the_value_columns_average_the_critic_before_each_kind_of_touch() -> None:
+    played = _episodes([(0, 0), (1, 1), (0, 1), (1, -1)])  # target, target, wrong, nothing
+    rows = score(0, 2, played, played, last_values=([10.0, 8.0, -1.0, 99.0], [1.0, 1.0, 3.0, 99.0]))
+    assert (rows[0]["value_before_target"], rows[0]["value_before_wrong"], rows[0]["value_gap"]) == (9.0, -1.0, 10.0)
+    assert rows[1]["value_gap"] == -2.0, "a critic that reads the shifted goal expects less from the true target"
+    no_wrong = score(0, 2, _episodes([(0, 0)]), _episodes([(0, 0)]), last_values=([5.0], [5.0]))
+    assert no_wrong[0]["value_before_wrong"] is None and no_wrong[0]["value_gap"] is None
+    blind = score(0, 2, played, played)
+    assert all(blind[0][c] is None for c in ("value_before_target", "value_before_wrong", "value_gap"))
+    with pytest.raises(ValueError, match="last_values has 1 values for 4 episodes"):
+        score(0, 2, played, played, last_values=([1.0], [1.0, 2.0, 3.0, 4.0]))
+
+
+def test_goal_use_on_a_checkpoint_replays_its_critic(tmp_path: Path) -> None:
+    import torch
+    from sb3_contrib import RecurrentPPO
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from tolman.agents.learners.networks import CompactCNN
+    from tolman.probes.replay import critic_values
+    from tolman.probes.trajectory import Trajectory, play_episodes
+
+    kwargs = {"obs_width": 16, "obs_height": 16, "max_episode_steps": 40}
+    env = DummyVecEnv([lambda: gym.make("Tolman/RoomSeen-v0", **kwargs)])
+    model = RecurrentPPO("MultiInputLstmPolicy", env, n_steps=16, seed=0, device="cpu", policy_kwargs={
+        "features_extractor_class": CompactCNN, "lstm_hidden_size": 8, "net_arch": [],
+        "features_extractor_kwargs": {"features_dim": 8, "convs": [[4, 3, 2]]}})
+    env.close()
+    path = tmp_path / "checkpoints" / "step_0.zip"
+    path.parent.mkdir()
+    model.save(path)
+    run = ProbeRun(tmp_path, {"env": {"id": "Tolman/RoomSeen-v0", "kwargs": kwargs}, "run_name": "tiny"}, [(0, path)])
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        rows = goal_use(run, [0], episodes=12, seed=3, progress=False)
+        agent = run.load(0)
+        replay_env = GoalShift(run.make_env("train"), 0)
+        played = play_episodes(agent, replay_env, 12, 3)
+        replay_env.close()
+        trajectory = Trajectory.from_episodes(played)
+        last = critic_values(agent, trajectory.obs, trajectory.episode_starts)[np.cumsum(trajectory.lengths) - 1]
+    finally:
+        torch.set_num_threads(threads)
+    expected = score(0, 2, played, played, last_values=(list(last), list(last)))[0]
+    assert rows[0]["n_touched"] == expected["n_touched"] > 0
+    for column in ("value_before_target", "value_before_wrong"):
+        assert rows[0][column] == pytest.approx(expected[column], abs=1e-5)
+    assert rows[0]["value_before_target"] is not None or rows[0]["value_before_wrong"] is not None
+    header = (tmp_path / "probes" / "goal_use.csv").read_text().splitlines()[0].split(",")
+    assert header == list(COLUMNS) and header[-3:] == ["value_before_target", "value_before_wrong", "value_gap"]
+    assert (tmp_path / "probes" / "goal_use.png").stat().st_size > 0

@@ -25,7 +25,7 @@ from tolman.probes.landscape import surface
 from tolman.probes.loader import Agent, ProbeRun
 from tolman.probes.metrics import action_frequency, decode, mean_pairwise_distance
 from tolman.probes.ppo_loss import BatchLoss, collect_batch, sharpness
-from tolman.probes.replay import actor_states
+from tolman.probes.replay import actor_states, critic_values
 from tolman.probes.trajectory import Trajectory, play_episodes
 
 CROSS = ("Tolman/CrossMaze-v0", {"obs_width": 24, "obs_height": 16, "max_episode_steps": 30})
@@ -171,6 +171,35 @@ def test_batched_replay_equals_step_by_step_predict(which: str, request: pytest.
         ref_c.append(state[1][:, 0])
     np.testing.assert_allclose(h.numpy(), np.array(ref_h), atol=1e-5)
     np.testing.assert_allclose(c.numpy(), np.array(ref_c), atol=1e-5)
+
+
+@pytest.fixture(scope="module")
+def room_ff_critic() -> tuple[Agent, ProbeRun]:
+    # The third critic path (no LSTM: a linear layer on the features), on a critic CNN of its own.
+    return _agent(*ROOM, "MultiInputLstmPolicy", shared_lstm=False, enable_critic_lstm=False,
+                  share_features_extractor=False)
+
+
+@pytest.mark.parametrize("which", ["cross", "room", "room_ff_critic"])
+def test_replayed_critic_values_equal_the_step_by_step_forward(which: str, request: pytest.FixtureRequest) -> None:
+    from sb3_contrib.common.recurrent.type_aliases import RNNStates
+
+    agent, run = request.getfixturevalue(which)
+    traj = _two_episodes(agent, run)
+    values = critic_values(agent, traj.obs, traj.episode_starts)
+    policy = agent.model.policy
+    shape = (policy.lstm_hidden_state_shape[0], 1, policy.lstm_hidden_state_shape[2])
+    states = RNNStates(*(tuple(torch.zeros(shape) for _ in range(2)) for _ in range(2)))
+    reference = []
+    with torch.no_grad():
+        for t in range(traj.n_steps):
+            obs = {k: v[t] for k, v in traj.obs.items()} if isinstance(traj.obs, dict) else traj.obs[t]
+            obs_t = agent.obs_tensor(obs)
+            _, value, _, states = policy.forward(obs_t, states, torch.tensor([float(traj.episode_starts[t])]))
+            reference.append(float(value))
+    assert values.shape == (traj.n_steps,)
+    np.testing.assert_allclose(values, reference, atol=1e-5)
+    assert np.ptp(values) > 0, "the values vary over the episode: the replay is not a constant"
 
 
 @pytest.mark.parametrize("which", ["cross", "room"])
