@@ -65,6 +65,9 @@ class CompactCNN(BaseFeaturesExtractor):
     :param convs: ``(out_channels, kernel, stride)`` per conv layer.
     :param goal_fusion: ``"concat"`` (the non-image keys join the flattened conv output) or ``"gated"`` (they also
         gate each image's last conv channels: gated attention); ``"gated"`` needs a non-image key.
+    :param outcome_classes: > 0 adds ``outcome_head``, a linear layer from the features to that many classes, which
+        ``forward`` does not use: the recipe's ``outcome_aux`` trains it
+        (:mod:`tolman.agents.learners.outcome_aux`), and as a submodule it is saved with the policy.
     """
 
     def __init__(
@@ -73,6 +76,7 @@ class CompactCNN(BaseFeaturesExtractor):
         features_dim: int = 128,
         convs: Sequence[Sequence[int]] = DEFAULT_CONVS,
         goal_fusion: str = "concat",
+        outcome_classes: int = 0,
     ) -> None:
         super().__init__(observation_space, features_dim)
         if goal_fusion not in GOAL_FUSIONS:
@@ -105,6 +109,9 @@ class CompactCNN(BaseFeaturesExtractor):
             flat += int(shape[1:].numel())
         flat += goal_dim
         self.linear = nn.Sequential(nn.Linear(flat, features_dim), nn.ReLU())
+        if isinstance(outcome_classes, bool) or not isinstance(outcome_classes, int) or outcome_classes < 0:
+            raise ValueError(f"outcome_classes must be an int >= 0, got {outcome_classes!r}")
+        self.outcome_head = nn.Linear(features_dim, outcome_classes) if outcome_classes else None
 
     def forward(self, observations: torch.Tensor | dict[str, torch.Tensor]) -> torch.Tensor:
         if not isinstance(observations, dict):

@@ -10,6 +10,10 @@ and on RoomSeen chunked minibatches it cuts the update's time by about a quarter
 
 Orders are seeded by ``(seed, num_timesteps)`` at each update, so two epochs draw different orders, a fixed seed
 gives the same orders, and a run resumed from a checkpoint draws the orders an uninterrupted run would have.
+
+``outcome_aux`` (the recipe key of the same name) adds an auxiliary update before each rollout's PPO epochs: the
+features learn to tell a step that ends the episode in success from one that ends it otherwise
+(:mod:`tolman.agents.learners.outcome_aux`). Its sample is drawn from the same ``(seed, num_timesteps)`` key.
 """
 
 from __future__ import annotations
@@ -23,6 +27,14 @@ from sb3_contrib import RecurrentPPO
 from sb3_contrib.common.recurrent.buffers import RecurrentDictRolloutBuffer
 from sb3_contrib.common.recurrent.policies import RecurrentActorCriticPolicy
 
+from tolman.agents.learners.outcome_aux import (
+    OutcomeAux,
+    balanced_sample,
+    outcome_aux_update,
+    outcome_extractors,
+    outcome_labels,
+    reach_back,
+)
 from tolman.agents.learners.sequence_buffer import MinibatchSpec, SequenceDictRolloutBuffer, SequenceRolloutBuffer
 
 __all__ = ["SequencePPO", "lstm_over_pieces"]
@@ -55,15 +67,22 @@ class SequencePPO(RecurrentPPO):
     :param minibatch: a :class:`~tolman.agents.learners.sequence_buffer.MinibatchSpec` or its recipe mapping, e.g.
         ``{"sequences": "chunks", "length": 32, "count": 4}``. It replaces ``batch_size``, which must not be given.
         ``None`` only for :meth:`load`, which restores the saved one (or takes ``minibatch=`` as a load kwarg).
+    :param outcome_aux: the auxiliary outcome task (an :class:`~tolman.agents.learners.outcome_aux.OutcomeAux` or
+        its recipe mapping ``{coef, horizon}``), or None for none; it needs a features extractor with an
+        ``outcome_head`` (``CompactCNN(outcome_classes=3)``).
     :param kwargs: RecurrentPPO's own arguments.
     """
 
     def __init__(self, policy: Any, env: Any, minibatch: MinibatchSpec | Mapping[str, Any] | None = None,
-                 _init_setup_model: bool = True, **kwargs: Any) -> None:
+                 _init_setup_model: bool = True, outcome_aux: OutcomeAux | Mapping[str, Any] | None = None,
+                 **kwargs: Any) -> None:
         if kwargs.pop("batch_size", None) is not None:
             raise ValueError("SequencePPO: batch_size is replaced by minibatch (sequences and count); drop it")
         super().__init__(policy, env, batch_size=None, _init_setup_model=False, **kwargs)
         self.minibatch = MinibatchSpec.parse(minibatch).to_dict() if minibatch is not None else None
+        # Saved as a plain mapping (the zip's JSON-able data), parsed where it is used.
+        self.outcome_aux = OutcomeAux.parse(outcome_aux).to_dict() if outcome_aux is not None else None
+        self._outcome_labels: np.ndarray | None = None
         # Without a seed the orders still need a fixed key for the whole run (and its resumes): drawn once, saved.
         self.order_seed = int(self.seed) if self.seed is not None else int(np.random.SeedSequence().entropy)
         if _init_setup_model:
@@ -83,8 +102,48 @@ class SequencePPO(RecurrentPPO):
             gamma=self.gamma, gae_lambda=self.gae_lambda, n_envs=self.n_envs,
             minibatch=MinibatchSpec.parse(self.minibatch), seed=self.order_seed,
         )
+        self._setup_outcome_aux()
+
+    def _setup_outcome_aux(self) -> None:
+        # getattr: a checkpoint saved before outcome_aux existed loads without the attribute.
+        if getattr(self, "outcome_aux", None) is None:
+            self.outcome_aux = None
+            self._outcome_labels = None
+            return
+        outcome_extractors(self.policy)  # an extractor without the head fails here, before any rollout
+        self._outcome_labels = np.zeros((self.n_steps, self.n_envs), dtype=np.int64)
+
+    def _excluded_save_params(self) -> list[str]:
+        return [*super()._excluded_save_params(), "_outcome_labels"]
+
+    def _update_info_buffer(self, infos: list[dict[str, Any]], dones: np.ndarray | None = None) -> None:
+        # RecurrentPPO.collect_rollouts calls this once per step, before rollout_buffer.add: pos is this step's row.
+        super()._update_info_buffer(infos, dones)
+        if self._outcome_labels is not None and dones is not None:
+            self._outcome_labels[self.rollout_buffer.pos] = outcome_labels(infos, dones)
 
     def train(self) -> None:
-        """sb3-contrib's update, with this update's orders keyed by ``(order_seed, num_timesteps)``."""
+        """sb3-contrib's update, with this update's orders keyed by ``(order_seed, num_timesteps)``; the outcome
+        update first when ``outcome_aux`` is set."""
+        if self._outcome_labels is not None:
+            self._train_outcome_aux()
         self.rollout_buffer.reseed(self.order_seed, self.num_timesteps)
         super().train()
+
+    def _train_outcome_aux(self) -> None:
+        assert self._outcome_labels is not None and self.outcome_aux is not None
+        aux = OutcomeAux.parse(self.outcome_aux)
+        self.policy.set_training_mode(True)
+        labels = reach_back(self._outcome_labels, self.rollout_buffer.episode_starts, aux.horizon)
+        rng = np.random.default_rng((self.order_seed, self.num_timesteps, 1))
+        picked = balanced_sample(labels, rng)
+        self.logger.record("train/outcome_aux_events", int((self._outcome_labels > 0).sum()))
+        if picked.size == 0:  # no episode terminated in this rollout: nothing to learn from
+            return
+        rows, envs = np.unravel_index(picked, labels.shape)
+        stored = self.rollout_buffer.observations  # (n_steps, n_envs, ...) until the PPO epochs flatten it
+        batch = ({k: v[rows, envs] for k, v in stored.items()} if isinstance(stored, dict) else stored[rows, envs])
+        result = outcome_aux_update(self.policy, batch, labels[rows, envs], coef=aux.coef,
+                                    n_epochs=self.n_epochs, max_grad_norm=self.max_grad_norm)
+        self.logger.record("train/outcome_aux_loss", result["loss"])
+        self.logger.record("train/outcome_aux_accuracy", result["accuracy"])

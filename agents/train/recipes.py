@@ -27,7 +27,11 @@ code; ``--recipe PATH.yaml`` takes any file of the same shape. A section holds
   share mixed into a discrete policy, e.g. ``0.1``, so that every action keeps a probability of at least
   ``0.1 / n``; the policy becomes its ``Floor*`` class, see :mod:`tolman.agents.learners.action_floor`),
   ``prior_kl`` (optional: the coefficient of a ``KL(pi || action_prior)`` penalty, uniform prior without an
-  ``action_prior``, e.g. ``0.03``; it needs ``ent_coef > 0``, see :mod:`tolman.agents.learners.prior_kl`).
+  ``action_prior``, e.g. ``0.03``; it needs ``ent_coef > 0``, see :mod:`tolman.agents.learners.prior_kl`),
+  ``outcome_aux`` (optional: an auxiliary loss that teaches the features whether a step's episode ends within
+  ``horizon`` steps in success, in failure or not, on a rebalanced sample of each rollout, ``{coef: 1.0,
+  horizon: 4}`` by default; it needs ``minibatch`` and the ``CompactCNN`` extractor, see
+  :mod:`tolman.agents.learners.outcome_aux`).
 
 A section is looked up by the env's id, then by its spec's ``family`` (``maze``, ``room``; see
 :class:`tolman.spec.MazeSpec`), then, for an env without a tolman spec whose observation space is a flat ``Box``
@@ -60,7 +64,7 @@ _ALGOS = ("RecurrentPPO", "PPO")
 VECTOR_SECTION = "vector"
 _TOLMAN_KEYS = ("algo", "policy", "policy_kwargs", "env_kwargs", "eval", "rnd", "n_envs", "normalize", "minibatch",
                 "threads", "vec_env", "action_prior", "entropy_floor",
-                "action_floor", "prior_kl")
+                "action_floor", "prior_kl", "outcome_aux")
 #: ``batch_size`` value meaning "the whole rollout" (n_steps x n_envs).
 ROLLOUT_BATCH = "rollout"
 _NORMALIZE_KEYS = {"norm_obs": False, "norm_reward": True, "clip_reward": 10.0}
@@ -116,6 +120,9 @@ class Recipe:
         :meth:`learner_policy` and :mod:`tolman.agents.learners.action_floor`.
     :ivar prior_kl: the coefficient of the ``KL(pi || action_prior)`` penalty, or None for none; see
         :mod:`tolman.agents.learners.prior_kl`.
+    :ivar outcome_aux: the auxiliary outcome task ``{coef, horizon}`` (does a step's episode end within ``horizon``
+        steps in success, in failure, or not), validated, or None for none; see
+        :mod:`tolman.agents.learners.outcome_aux`.
     :ivar source: the YAML file the section came from.
     :ivar section: the section's key in that file (the env id, its family, or ``"*"``).
     """
@@ -138,6 +145,7 @@ class Recipe:
     entropy_floor: float | None = None
     action_floor: float | None = None
     prior_kl: float | None = None
+    outcome_aux: dict[str, Any] | None = None
     source: str = ""
     section: str = ""
 
@@ -168,6 +176,8 @@ class Recipe:
             spec = MinibatchSpec.parse(self.minibatch)
             spec.check_fits(self.n_steps, int(n_envs))  # before the envs start, not at the first update
             kwargs["minibatch"] = spec.to_dict()
+        if self.outcome_aux is not None:
+            kwargs["outcome_aux"] = dict(self.outcome_aux)
         return kwargs
 
     def algo_class(self) -> type:
@@ -214,6 +224,11 @@ class Recipe:
         kwargs = _resolve_classes(copy.deepcopy(self.policy_kwargs))
         if self.action_floor is not None:
             kwargs["action_floor"] = self.action_floor
+        if self.outcome_aux is not None:  # the head the auxiliary task trains, in the extractor (so it is saved)
+            from tolman.agents.learners.outcome_aux import OUTCOMES
+
+            kwargs["features_extractor_kwargs"] = {**kwargs.get("features_extractor_kwargs", {}),
+                                                   "outcome_classes": len(OUTCOMES)}
         return kwargs
 
     def to_dict(self) -> dict[str, Any]:
@@ -239,6 +254,7 @@ class Recipe:
             "entropy_floor": self.entropy_floor,
             "action_floor": self.action_floor,
             "prior_kl": self.prior_kl,
+            "outcome_aux": dict(self.outcome_aux) if self.outcome_aux is not None else None,
         }
 
 
@@ -423,6 +439,21 @@ def load_recipe(name_or_path: str, env_id: str, observation_space: Any = None) -
 
         prior_kl = parse_prior_kl(prior_kl, f"{where}: prior_kl")
         _require_ent_coef(hyperparams, algo, "prior_kl", "the loss term it rides on", where)
+    outcome_aux = section.get("outcome_aux")
+    if outcome_aux is not None:
+        from tolman.agents.learners.networks import CompactCNN
+        from tolman.agents.learners.outcome_aux import OutcomeAux
+
+        outcome_aux = OutcomeAux.parse(outcome_aux, f"{where}: outcome_aux").to_dict()
+        if minibatch is None:
+            raise ValueError(f"{where}: outcome_aux runs in SequencePPO's update; it needs minibatch "
+                             "(e.g. {sequences: chunks, length: 32, count: 4})")
+        extractor = (section.get("policy_kwargs") or {}).get("features_extractor_class")
+        if extractor is None or _resolve_classes({"features_extractor_class": extractor}).get(
+                "features_extractor_class") is not CompactCNN:
+            raise ValueError(f"{where}: outcome_aux trains an outcome head in the features extractor; it needs "
+                             f"policy_kwargs.features_extractor_class tolman.agents.learners.networks:CompactCNN, "
+                             f"got {extractor!r}")
     action_floor = section.get("action_floor")
     if action_floor is not None:
         from tolman.agents.learners.action_floor import floored_policy_class, parse_action_floor
@@ -452,6 +483,7 @@ def load_recipe(name_or_path: str, env_id: str, observation_space: Any = None) -
         entropy_floor=entropy_floor,
         action_floor=action_floor,
         prior_kl=prior_kl,
+        outcome_aux=outcome_aux,
         source=str(path),
         section=str(section_name),
     )
