@@ -180,9 +180,11 @@ def test_the_starvation_diagnostics_are_training_curves(tmp_path: Path, capsys: 
     with (run_dir / "progress.csv").open("w", newline="") as f:
         w = csv.writer(f)
         w.writerow(["time/total_timesteps", "diagnostics/goal_arrivals", "diagnostics/shaping_nonzero",
-                    "train/explained_variance", "train/entropy_loss"])
-        w.writerows([[1024, 0, 0.0, "", ""], [2048, 3, 0.125, -0.5, -0.82], [3072, 7, 0.25, 0.4, -1.05]])
-    run = load_run(run_dir, metrics=["goal_arrivals", "shaping_nonzero", "explained_variance", "entropy_loss"])
+                    "train/explained_variance", "train/entropy_loss", "train/outcome_aux_accuracy"])
+        w.writerows([[1024, 0, 0.0, "", "", ""], [2048, 3, 0.125, -0.5, -0.82, 0.5], [3072, 7, 0.25, 0.4, -1.05, 0.75]])
+    run = load_run(run_dir, metrics=["goal_arrivals", "shaping_nonzero", "explained_variance", "entropy_loss",
+                                     "outcome_aux_accuracy"])
+    np.testing.assert_array_equal(run.curve("outcome_aux_accuracy", "train")[1], [0.5, 0.75])
     np.testing.assert_array_equal(run.curve("entropy_loss", "train")[1], [-0.82, -1.05])
     np.testing.assert_array_equal(run.curve("goal_arrivals", "train")[1], [0, 3, 7])
     np.testing.assert_array_equal(run.curve("shaping_nonzero", "train")[1], [0.0, 0.125, 0.25])

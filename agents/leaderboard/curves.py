@@ -70,6 +70,8 @@ METRICS: dict[str, Metric] = {
     "explained_variance": Metric("train/explained_variance", None, "explained variance of the critic", False),
     # SB3 logs -entropy: a starved run's drift back to a uniform walk shows as a fall to -ln 3 = -1.099 (3 actions).
     "entropy_loss": Metric("train/entropy_loss", None, "entropy loss (minus the policy's entropy)", False),
+    # The auxiliary outcome head's accuracy on each rollout's balanced sample before it trains on it (outcome_aux).
+    "outcome_aux_accuracy": Metric("train/outcome_aux_accuracy", None, "outcome head accuracy (new rollout)", True),
     # The latent maze's errors per trial (its episode_metrics), per training episode.
     "blind_alley_entries": Metric("diagnostics/blind_alley_entries", None, "blind-alley entries per episode", False),
 }
