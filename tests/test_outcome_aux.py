@@ -18,6 +18,7 @@ from tolman.agents.learners.networks import CompactCNN
 from tolman.agents.learners.outcome_aux import (
     OUTCOMES,
     OutcomeAux,
+    OutcomeReplay,
     balanced_sample,
     outcome_aux_update,
     outcome_extractors,
@@ -116,10 +117,13 @@ def test_the_update_learns_labels_the_features_carry() -> None:
 
 # ------------------------------------------------------------------------------------------- configuration
 def test_the_spec_parses_once_with_defaults_and_names_bad_keys() -> None:
-    assert OutcomeAux.parse({}) == OutcomeAux(1.0, 4) and OutcomeAux.parse({"horizon": 2}).horizon == 2
+    assert OutcomeAux.parse({}) == OutcomeAux(1.0, 4, 0, 256) and OutcomeAux.parse({"horizon": 2}).horizon == 2
+    assert OutcomeAux.parse({"replay": 512, "batch": 64}).to_dict() == {"coef": 1.0, "horizon": 4, "replay": 512,
+                                                                         "batch": 64}
     for bad, match in (({"coef": 0}, r"outcome_aux\.coef"), ({"coef": "x"}, r"outcome_aux\.coef"),
                        ({"horizon": 0}, r"outcome_aux\.horizon"), ({"lag": 1}, "unknown keys"),
-                       (1.0, "must be a mapping")):
+                       ({"replay": -1}, r"outcome_aux\.replay"), ({"replay": True}, r"outcome_aux\.replay"),
+                       ({"batch": 1}, r"outcome_aux\.batch"), (1.0, "must be a mapping")):
         with pytest.raises(ValueError, match=match):
             OutcomeAux.parse(bad)
 
@@ -141,10 +145,10 @@ def _recipe(tmp_path: Path, room_extra: str) -> Path:
 
 def test_the_recipe_adds_the_head_and_refuses_what_cannot_carry_it(tmp_path: Path) -> None:
     recipe = load_recipe(str(_recipe(tmp_path, "  outcome_aux: {coef: 0.5}")), "Tolman/RoomSeen-v0")
-    assert recipe.outcome_aux == {"coef": 0.5, "horizon": 4}
+    spec = {"coef": 0.5, "horizon": 4, "replay": 0, "batch": 256}
+    assert recipe.outcome_aux == spec
     assert recipe.resolved_policy_kwargs()["features_extractor_kwargs"] == {"features_dim": 16, "outcome_classes": 3}
-    assert recipe.learner_kwargs(2)["outcome_aux"] == {"coef": 0.5, "horizon": 4}
-    assert recipe.to_dict()["outcome_aux"] == {"coef": 0.5, "horizon": 4}
+    assert recipe.learner_kwargs(2)["outcome_aux"] == spec and recipe.to_dict()["outcome_aux"] == spec
     no_minibatch = _recipe(tmp_path, "  outcome_aux: {}").read_text().replace(
         "  minibatch: {sequences: chunks, length: 8, count: 2}\n", "")
     (tmp_path / "r.yaml").write_text(no_minibatch)
@@ -183,7 +187,8 @@ def test_a_run_records_the_known_outcomes_trains_the_head_and_saves_it(tmp_path:
     assert not torch.equal(head[0], model.policy.features_extractor.outcome_head.weight), "the head trained"
     model.save(tmp_path / "m.zip")
     loaded = SequencePPO.load(tmp_path / "m.zip", device="cpu")
-    assert loaded.outcome_aux == {"coef": 1.0, "horizon": 2} and loaded._outcome_labels.shape == (14, 2)
+    assert loaded.outcome_aux == {"coef": 1.0, "horizon": 2, "replay": 0, "batch": 256}
+    assert loaded._outcome_labels.shape == (14, 2) and loaded._outcome_replay is None
     torch.testing.assert_close(loaded.policy.features_extractor.outcome_head.weight,
                                model.policy.features_extractor.outcome_head.weight)
 
@@ -202,3 +207,34 @@ def test_without_outcome_aux_nothing_is_recorded() -> None:
     model.learn(total_timesteps=14 * 2)
     assert model.outcome_aux is None and model._outcome_labels is None
     assert model.policy.features_extractor.outcome_head is None
+
+
+def test_the_replay_keeps_the_newest_frames_of_each_kind_in_their_dtype() -> None:
+    space = spaces.Dict({"image": spaces.Box(0, 255, (1, 2, 2), np.uint8), "goal": spaces.Discrete(3)})
+    replay = OutcomeReplay(3, space)
+    def frames(values: list[int]) -> dict[str, np.ndarray]:
+        return {"image": np.array([np.full((1, 2, 2), v, np.float32) for v in values]),
+                "goal": np.array([[v % 3] for v in values], np.float32)}
+    replay.add(frames([1, 2, 3, 4, 5]), np.array([1, 0, 2, 0, 0]))
+    replay.add(frames([6, 7, 8]), np.array([2, 1, 0]))
+    assert (replay.size(True), replay.size(False), len(replay)) == (3, 3, 6), "each ring holds its last 3"
+    obs, labels = replay.sample(np.random.default_rng(0), batch=100)
+    assert obs["image"].dtype == np.uint8 and obs["goal"].dtype == np.float32
+    by_value = dict(zip(obs["image"][:, 0, 0, 0].tolist(), labels.tolist(), strict=True))
+    assert by_value == {3: 2, 6: 2, 7: 1, 4: 0, 5: 0, 8: 0}, "events 3, 6, 7; others 4, 5, 8 (1 and 2 pushed out)"
+    obs, labels = replay.sample(np.random.default_rng(1), batch=4)
+    assert len(labels) == 4 and (labels > 0).sum() == 2
+    with pytest.raises(ValueError, match="holds no ending step"):
+        OutcomeReplay(4, space).sample(np.random.default_rng(0), 8)
+
+
+def test_a_run_with_replay_trains_from_it() -> None:
+    torch.manual_seed(0)
+    model = _model({"coef": 1.0, "horizon": 2, "replay": 64, "batch": 8})
+    head = model.policy.features_extractor.outcome_head.weight.detach().clone()
+    model.learn(total_timesteps=3 * 14 * 2)
+    replay = model._outcome_replay
+    assert replay is not None
+    # Per rollout and env: 2 ending steps reached back over 2 steps (rows 1-2 and 6-7): 4 events, 4 others drawn.
+    assert (replay.size(True), replay.size(False)) == (3 * 2 * 4, 3 * 2 * 4)
+    assert not torch.equal(head, model.policy.features_extractor.outcome_head.weight)

@@ -36,8 +36,8 @@ from torch import nn
 
 from tolman.validation import is_finite_number, positive_int
 
-__all__ = ["OUTCOMES", "OutcomeAux", "balanced_sample", "outcome_aux_update", "outcome_extractors", "outcome_labels",
-           "reach_back"]
+__all__ = ["OUTCOMES", "OutcomeAux", "OutcomeReplay", "balanced_sample", "outcome_aux_update", "outcome_extractors",
+           "outcome_labels", "outcome_loss", "reach_back"]
 
 #: Class index -> what the step does to its episode (within the horizon).
 OUTCOMES: tuple[str, ...] = ("continues", "success", "failure")
@@ -45,10 +45,15 @@ OUTCOMES: tuple[str, ...] = ("continues", "success", "failure")
 
 @dataclass(frozen=True)
 class OutcomeAux:
-    """The recipe's ``outcome_aux``: ``coef`` of the cross-entropy (> 0) and the ``horizon`` in steps (>= 1)."""
+    """The recipe's ``outcome_aux``: ``coef`` of the cross-entropy (> 0), the ``horizon`` in steps (>= 1), and
+    ``replay``: 0 trains on each rollout's own sample only; ``N > 0`` keeps the last ``N`` ending steps and ``N``
+    others in memory and trains every gradient step on ``batch`` frames drawn from them, half of each (UNREAL's
+    replayed reward prediction: early in training a rollout holds a handful of touches)."""
 
     coef: float = 1.0
     horizon: int = 4
+    replay: int = 0
+    batch: int = 256
 
     @classmethod
     def parse(cls, value: Any, where: str = "outcome_aux") -> OutcomeAux:
@@ -58,17 +63,25 @@ class OutcomeAux:
         """
         if isinstance(value, OutcomeAux):
             return value
+        keys = ["batch", "coef", "horizon", "replay"]
         if not isinstance(value, Mapping):
-            raise ValueError(f"{where} must be a mapping {{coef, horizon}}, e.g. {{coef: 1.0, horizon: 4}}, "
-                             f"got {value!r}")
-        unknown = sorted(set(value) - {"coef", "horizon"})
+            raise ValueError(f"{where} must be a mapping {{coef, horizon, replay, batch}}, e.g. {{coef: 1.0, "
+                             f"horizon: 4}}, got {value!r}")
+        unknown = sorted(set(value) - set(keys))
         if unknown:
-            raise ValueError(f"{where}: unknown keys {unknown}; known: ['coef', 'horizon']")
+            raise ValueError(f"{where}: unknown keys {unknown}; known: {keys}")
         coef = value.get("coef", cls.coef)
         if not is_finite_number(coef) or coef <= 0:
             raise ValueError(f"{where}.coef must be a number > 0 (the weight of the outcome cross-entropy), "
                              f"got {coef!r}")
-        return cls(coef=float(coef), horizon=positive_int(f"{where}.horizon", value.get("horizon", cls.horizon)))
+        replay = value.get("replay", cls.replay)
+        if isinstance(replay, bool) or not isinstance(replay, int) or replay < 0:
+            raise ValueError(f"{where}.replay must be an int >= 0 (ending steps kept; 0: none), got {replay!r}")
+        batch = positive_int(f"{where}.batch", value.get("batch", cls.batch))
+        if batch < 2:
+            raise ValueError(f"{where}.batch must be >= 2 (half ending steps, half others), got {batch!r}")
+        return cls(coef=float(coef), horizon=positive_int(f"{where}.horizon", value.get("horizon", cls.horizon)),
+                   replay=replay, batch=batch)
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -127,33 +140,126 @@ def outcome_extractors(policy: Any) -> list[nn.Module]:
     return extractors
 
 
-def outcome_aux_update(policy: Any, observations: Any, labels: np.ndarray, *, coef: float, n_epochs: int,
-                       max_grad_norm: float | None) -> dict[str, float]:
-    """``n_epochs`` gradient steps of ``coef * cross-entropy(head(features(observations)), labels)`` through the
-    policy's optimiser, summed over :func:`outcome_extractors`.
+def _as_tensors(policy: Any, observations: Any) -> Any:
+    if isinstance(observations, Mapping):
+        return {k: torch.as_tensor(np.asarray(v, dtype=np.float32), device=policy.device)
+                for k, v in observations.items()}
+    return torch.as_tensor(np.asarray(observations, dtype=np.float32), device=policy.device)
 
-    :param observations: a batch as the rollout buffer stores it (an array, or a dict of arrays).
-    :returns: the loss of the first step and the heads' accuracy before any step (on this sample, which they have
-        not been trained on: each rollout brings new episodes), and the sample's size.
-    """
+
+def outcome_loss(policy: Any, observations: Any, labels: np.ndarray) -> tuple[torch.Tensor, float]:
+    """The cross-entropy of the outcome heads (summed over :func:`outcome_extractors`) on a batch as the rollout
+    buffer stores it (an array or a dict of arrays), and the heads' mean accuracy on it."""
     extractors = outcome_extractors(policy)
-    obs = {k: torch.as_tensor(v, device=policy.device) for k, v in observations.items()} \
-        if isinstance(observations, Mapping) else torch.as_tensor(observations, device=policy.device)
+    obs = _as_tensors(policy, observations)
     target = torch.as_tensor(labels, dtype=torch.long, device=policy.device)
-    parameters = [p for group in policy.optimizer.param_groups for p in group["params"]]
-    first_loss, accuracy = float("nan"), float("nan")
-    for epoch in range(n_epochs):
-        loss = torch.zeros((), device=policy.device)
-        correct = 0.0
-        for extractor in extractors:
-            logits = extractor.outcome_head(BaseModel.extract_features(policy, obs, extractor))
-            loss = loss + nn.functional.cross_entropy(logits, target)
-            correct += float((logits.argmax(dim=1) == target).float().mean())
-        if epoch == 0:
-            first_loss, accuracy = float(loss.detach()) / len(extractors), correct / len(extractors)
-        policy.optimizer.zero_grad()
-        (coef * loss).backward()
-        if max_grad_norm is not None:
-            nn.utils.clip_grad_norm_(parameters, max_grad_norm)
-        policy.optimizer.step()
-    return {"loss": first_loss, "accuracy": accuracy, "n": float(len(labels))}
+    loss = torch.zeros((), device=policy.device)
+    correct = 0.0
+    for extractor in extractors:
+        logits = extractor.outcome_head(BaseModel.extract_features(policy, obs, extractor))
+        loss = loss + nn.functional.cross_entropy(logits, target)
+        correct += float((logits.argmax(dim=1) == target).float().mean())
+    return loss, correct / len(extractors)
+
+
+def _step(policy: Any, loss: torch.Tensor, coef: float, max_grad_norm: float | None) -> None:
+    policy.optimizer.zero_grad()
+    (coef * loss).backward()
+    if max_grad_norm is not None:
+        parameters = [p for group in policy.optimizer.param_groups for p in group["params"]]
+        nn.utils.clip_grad_norm_(parameters, max_grad_norm)
+    policy.optimizer.step()
+
+
+def outcome_aux_update(policy: Any, observations: Any, labels: np.ndarray, *, coef: float, n_epochs: int,
+                       max_grad_norm: float | None, replay: OutcomeReplay | None = None,
+                       rng: np.random.Generator | None = None, batch: int = 256) -> dict[str, float]:
+    """``n_epochs`` gradient steps of ``coef * cross-entropy`` through the policy's optimiser and its clipping: on
+    this sample, or (with ``replay``) on ``batch`` frames drawn from the replay after this sample joins it.
+
+    :returns: ``loss`` and ``accuracy`` of the heads on this sample before any step (it is new to them: each rollout
+        brings new episodes), and the sample's size ``n``.
+    """
+    with torch.no_grad():
+        fresh_loss, accuracy = outcome_loss(policy, observations, labels)
+    if replay is not None:
+        if rng is None:
+            raise ValueError("outcome_aux_update with a replay needs rng")
+        replay.add(observations, labels)
+    for _ in range(n_epochs):
+        if replay is None:
+            loss, _ = outcome_loss(policy, observations, labels)
+        else:
+            loss, _ = outcome_loss(policy, *replay.sample(rng, batch))
+        _step(policy, loss, coef, max_grad_norm)
+    n_heads = len(outcome_extractors(policy))
+    return {"loss": float(fresh_loss) / n_heads, "accuracy": accuracy, "n": float(len(labels))}
+
+
+class OutcomeReplay:
+    """The last ``capacity`` ending steps (label > 0) and the last ``capacity`` others, in two rings.
+
+    Frames keep their observation space's dtype (uint8 images: a quarter of the rollout buffer's float32). Not
+    saved with the model: a resumed run starts with an empty replay.
+    """
+
+    def __init__(self, capacity: int, observation_space: Any) -> None:
+        self.capacity = positive_int("replay", capacity)
+        self.space = observation_space
+        self._rings: dict[bool, dict[str, Any]] = {}
+
+    def _dtype(self, key: str | None) -> Any:
+        space = self.space[key] if key is not None else self.space
+        return getattr(space, "dtype", None) if getattr(space, "dtype", None) == np.uint8 else np.float32
+
+    def __len__(self) -> int:
+        return sum(ring["size"] for ring in self._rings.values())
+
+    def size(self, events: bool) -> int:
+        ring = self._rings.get(events)
+        return 0 if ring is None else int(ring["size"])
+
+    def add(self, observations: Any, labels: np.ndarray) -> None:
+        labels = np.asarray(labels)
+        for events in (True, False):
+            chosen = np.flatnonzero((labels > 0) == events)
+            if chosen.size == 0:
+                continue
+            ring = self._rings.get(events)
+            if ring is None:
+                ring = self._rings[events] = self._new_ring(observations)
+            for i in chosen[-self.capacity:]:
+                slot = ring["next"]
+                if isinstance(observations, Mapping):
+                    for k, v in observations.items():
+                        ring["obs"][k][slot] = v[i]
+                else:
+                    ring["obs"][slot] = observations[i]
+                ring["labels"][slot] = labels[i]
+                ring["next"] = (slot + 1) % self.capacity
+                ring["size"] = min(ring["size"] + 1, self.capacity)
+
+    def _new_ring(self, observations: Any) -> dict[str, Any]:
+        if isinstance(observations, Mapping):
+            obs: Any = {k: np.zeros((self.capacity, *np.asarray(v).shape[1:]), dtype=self._dtype(k))
+                        for k, v in observations.items()}
+        else:
+            obs = np.zeros((self.capacity, *np.asarray(observations).shape[1:]), dtype=self._dtype(None))
+        return {"obs": obs, "labels": np.zeros(self.capacity, dtype=np.int64), "next": 0, "size": 0}
+
+    def sample(self, rng: np.random.Generator, batch: int) -> tuple[Any, np.ndarray]:
+        """Up to ``batch // 2`` ending steps and as many others, each drawn without replacement."""
+        n = min(batch // 2, self.size(True), self.size(False))
+        if n == 0:
+            raise ValueError("the outcome replay holds no ending step and no other step to pair it with yet")
+        parts = []
+        for events in (True, False):
+            ring = self._rings[events]
+            picked = rng.choice(ring["size"], size=n, replace=False)
+            obs = ({k: v[picked] for k, v in ring["obs"].items()} if isinstance(ring["obs"], dict)
+                   else ring["obs"][picked])
+            parts.append((obs, ring["labels"][picked]))
+        (obs_a, lab_a), (obs_b, lab_b) = parts
+        obs = ({k: np.concatenate([obs_a[k], obs_b[k]]) for k in obs_a} if isinstance(obs_a, dict)
+               else np.concatenate([obs_a, obs_b]))
+        return obs, np.concatenate([lab_a, lab_b])

@@ -29,6 +29,7 @@ from sb3_contrib.common.recurrent.policies import RecurrentActorCriticPolicy
 
 from tolman.agents.learners.outcome_aux import (
     OutcomeAux,
+    OutcomeReplay,
     balanced_sample,
     outcome_aux_update,
     outcome_extractors,
@@ -83,6 +84,7 @@ class SequencePPO(RecurrentPPO):
         # Saved as a plain mapping (the zip's JSON-able data), parsed where it is used.
         self.outcome_aux = OutcomeAux.parse(outcome_aux).to_dict() if outcome_aux is not None else None
         self._outcome_labels: np.ndarray | None = None
+        self._outcome_replay: OutcomeReplay | None = None
         # Without a seed the orders still need a fixed key for the whole run (and its resumes): drawn once, saved.
         self.order_seed = int(self.seed) if self.seed is not None else int(np.random.SeedSequence().entropy)
         if _init_setup_model:
@@ -106,15 +108,19 @@ class SequencePPO(RecurrentPPO):
 
     def _setup_outcome_aux(self) -> None:
         # getattr: a checkpoint saved before outcome_aux existed loads without the attribute.
+        self._outcome_replay = None
         if getattr(self, "outcome_aux", None) is None:
             self.outcome_aux = None
             self._outcome_labels = None
             return
         outcome_extractors(self.policy)  # an extractor without the head fails here, before any rollout
         self._outcome_labels = np.zeros((self.n_steps, self.n_envs), dtype=np.int64)
+        aux = OutcomeAux.parse(self.outcome_aux)
+        if aux.replay:
+            self._outcome_replay = OutcomeReplay(aux.replay, self.observation_space)
 
     def _excluded_save_params(self) -> list[str]:
-        return [*super()._excluded_save_params(), "_outcome_labels"]
+        return [*super()._excluded_save_params(), "_outcome_labels", "_outcome_replay"]
 
     def _update_info_buffer(self, infos: list[dict[str, Any]], dones: np.ndarray | None = None) -> None:
         # RecurrentPPO.collect_rollouts calls this once per step, before rollout_buffer.add: pos is this step's row.
@@ -144,6 +150,7 @@ class SequencePPO(RecurrentPPO):
         stored = self.rollout_buffer.observations  # (n_steps, n_envs, ...) until the PPO epochs flatten it
         batch = ({k: v[rows, envs] for k, v in stored.items()} if isinstance(stored, dict) else stored[rows, envs])
         result = outcome_aux_update(self.policy, batch, labels[rows, envs], coef=aux.coef,
-                                    n_epochs=self.n_epochs, max_grad_norm=self.max_grad_norm)
+                                    n_epochs=self.n_epochs, max_grad_norm=self.max_grad_norm,
+                                    replay=self._outcome_replay, rng=rng, batch=aux.batch)
         self.logger.record("train/outcome_aux_loss", result["loss"])
         self.logger.record("train/outcome_aux_accuracy", result["accuracy"])
