@@ -98,6 +98,15 @@ def test_a_dominating_schedule_has_paired_poi_one_where_unpaired_is_not() -> Non
     assert row["primary"] is False and row["p_holm"] is None
 
 
+def test_a_single_pair_has_the_exact_sign_flip_p_of_one() -> None:
+    # A grid's first chunk: one seed per schedule. Its two sign patterns are equally extreme.
+    runs = [run_row("dense", 0, success_tight=0.25), run_row("s2d-c2", 0, success_tight=1.0)]
+    (row,) = [r for r in paired_rows(runs, [("s2d-c2", "dense")], primary=[("s2d-c2", "dense")], reps=100)
+              if r["metric"] == "success_tight"]
+    assert row["n_pairs"] == 1 and row["diff"] == pytest.approx(0.75) and row["p_value"] == 1.0
+    assert row["p_holm"] == 1.0
+
+
 def test_pairs_are_by_seed_ties_count_half_and_lower_is_better_for_lengths() -> None:
     runs = [run_row("dense", s, success_tight=0.5, episode_length=300) for s in (0, 1, 2)]
     runs += [run_row("s2d-c2", s, success_tight=v, episode_length=200) for s, v in ((1, 0.5), (2, 1.0), (7, 1.0))]

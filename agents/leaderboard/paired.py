@@ -131,6 +131,8 @@ def _sign_flip_p(diffs: np.ndarray, seed: int) -> float:
 
     if not np.any(diffs != 0):
         return 1.0
+    if len(diffs) == 1:  # its two sign patterns are equally extreme: exactly 1 (scipy refuses one observation)
+        return 1.0
     if len(diffs) <= _EXACT_PAIRS:  # every sign pattern: no random draw
         extra: dict[str, Any] = {"n_resamples": np.inf}
     else:  # scipy >= 1.15 spells the generator rng=
