@@ -21,6 +21,7 @@ censored at its budget; Kaplan–Meier curves per schedule and a log-rank test p
 
 from __future__ import annotations
 
+import math
 import re
 from collections import defaultdict
 from collections.abc import Iterable, Mapping, Sequence
@@ -162,6 +163,10 @@ def logrank_rows(ttl_rows: Sequence[Mapping[str, Any]], contrasts: Sequence[tupl
             if ex + ey:
                 result = stats.logrank(_data(x), _data(y), alternative="two-sided")
                 statistic, p_value = sig(float(result.statistic)), sig(float(result.pvalue))
+                if math.isnan(float(result.statistic)):
+                    # Zero variance: at every event time all runs at risk learned, so observed = expected in
+                    # both arms (e.g. one run each, learning at the same evaluation): no evidence, p = 1.
+                    statistic, p_value = 0.0, 1.0
             steps = {str(r["steps"]) for r in (*x, *y)}
             out.append({"env": key[0], "kwargs": key[1], "split": key[2], "recipe": key[3],
                         "steps": steps.pop() if len(steps) == 1 else "mixed", "criterion": x[0]["criterion"],
