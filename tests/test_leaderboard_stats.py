@@ -186,7 +186,8 @@ def test_a_dominating_schedule_has_a_log_rank_p_below_001() -> None:
     (none,) = logrank_rows([ttl_row("a", 0, 100_000, False), ttl_row("b", 0, 100_000, False)], [("a", "b")])
     assert none["p_value"] is None and none["p_holm"] is None  # no event: nothing to test
     (same,) = logrank_rows([ttl_row("a", 0, 50_000, True), ttl_row("b", 0, 50_000, True)], [("a", "b")])
-    assert math.isnan(stats.logrank(*(stats.CensoredData(uncensored=[50_000]),) * 2).statistic)
+    with np.errstate(invalid="ignore"):
+        assert math.isnan(stats.logrank(*(stats.CensoredData(uncensored=[50_000]),) * 2).statistic)
     assert (same["statistic"], same["p_value"]) == (0.0, 1.0), "zero variance: observed = expected, not nan"
 
 

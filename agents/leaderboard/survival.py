@@ -161,7 +161,8 @@ def logrank_rows(ttl_rows: Sequence[Mapping[str, Any]], contrasts: Sequence[tupl
             ex, ey = (sum(int(r["event"]) for r in rows) for rows in (x, y))
             statistic = p_value = None
             if ex + ey:
-                result = stats.logrank(_data(x), _data(y), alternative="two-sided")
+                with np.errstate(invalid="ignore"):  # zero variance is handled below, not warned about
+                    result = stats.logrank(_data(x), _data(y), alternative="two-sided")
                 statistic, p_value = sig(float(result.statistic)), sig(float(result.pvalue))
                 if math.isnan(float(result.statistic)):
                     # Zero variance: at every event time all runs at risk learned, so observed = expected in
