@@ -136,6 +136,7 @@ def test_the_leaderboard_reads_goal_use_at_the_final_step_only(tmp_path: Path) -
     runs, _ = collect([tmp_path / "runs"])
     by = {(r["schedule"], r["seed"]): r for r in runs}
     assert (by[("dense", 0)]["goal_use"], by[("dense", 0)]["goal_use_n_touched"]) == (0.0, 2)
+    assert by[("dense", 0)]["goal_use_value_gap"] is None  # rows scored without the critic's values
     assert by[("dense", 1)]["goal_use"] == 1.0
     assert all(by[("sparse", 0)][c] is None for c in GOAL_USE_COLUMNS)
     board = {(r["schedule"], r["metric"]): r for r in build_board(runs, reps=200).rows}
@@ -194,3 +195,15 @@ def test_goal_use_on_a_checkpoint_replays_its_critic(tmp_path: Path) -> None:
     header = (tmp_path / "probes" / "goal_use.csv").read_text().splitlines()[0].split(",")
     assert header == list(COLUMNS) and header[-3:] == ["value_before_target", "value_before_wrong", "value_gap"]
     assert (tmp_path / "probes" / "goal_use.png").stat().st_size > 0
+
+
+def test_the_leaderboard_reads_the_critics_gap_beside_goal_use(tmp_path: Path) -> None:
+    played = _episodes([(0, 0), (1, 0)])  # a target touch and a wrong one
+    for seed, (target, wrong) in enumerate([(10.0, -1.0), (8.0, 0.0), (4.5, 4.5)]):
+        run = fake_run(tmp_path / "runs", "sparse", seed, [0.0, 0.5], steps=100)
+        atomic_write_csv(run / "probes" / "goal_use.csv",
+                         score(100, 2, played, played, last_values=([target, wrong], [wrong, target])), COLUMNS)
+    runs, _ = collect([tmp_path / "runs"])
+    assert sorted(r["goal_use_value_gap"] for r in runs) == [0.0, 8.0, 11.0]
+    board = {r["metric"]: r for r in build_board(runs, reps=200).rows}
+    assert board["goal_use_value_gap"]["n_runs"] == 3

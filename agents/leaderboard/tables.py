@@ -52,15 +52,16 @@ CP_COLUMNS = ("success_rate_ci_low", "success_rate_ci_high", "success_tight_ci_l
 #: Metric -> direction: +1 higher is better, -1 lower is better, 0 no direction (no probability of improvement).
 METRICS: dict[str, int] = {"success_rate": 1, "success_tight": 1, "success_auc": 1, "episode_length": -1,
                            "episode_length_median": -1, "return": 1, "sharpness": 0, "map_choice_rate": 1,
-                           "final_eval_success": 1, "goal_use": 1}
+                           "final_eval_success": 1, "goal_use": 1, "goal_use_value_gap": 1}
 #: ``tolman probe final-eval``'s figure of the run (:func:`final_eval_columns`): its success within the cap over
 #: ``final_eval_n`` episodes of its primary goal group at its final step, with the exact 95 % interval; appended
 #: after :data:`CP_COLUMNS`, so every earlier column of runs.csv reads as before.
 FINAL_EVAL_COLUMNS = ("final_eval_success", "final_eval_n", "final_eval_limit", "final_eval_ci_low",
                       "final_eval_ci_high")
 #: ``tolman probe goal-use``'s figure of the run (:func:`goal_use_columns`, the object rooms): ``goal_use`` at the
-#: final checkpoint and the touches of its true-goal pass; appended last.
-GOAL_USE_COLUMNS = ("goal_use", "goal_use_n_touched")
+#: final checkpoint and the touches of its true-goal pass, then (appended later) its critic's ``value_gap``;
+#: appended last.
+GOAL_USE_COLUMNS = ("goal_use", "goal_use_n_touched", "goal_use_value_gap")
 _RUN_METRICS = tuple(m for m in METRICS if m not in FINAL_EVAL_COLUMNS + GOAL_USE_COLUMNS)
 RUN_COLUMNS = ("run", "run_dir", "status", "env", "kwargs", "split", "recipe", "schedule", "stages", "switch_steps",
                "switched_at", "seed", "steps", "num_timesteps", "max_episode_steps", "eval_protocol", "final_step",
@@ -233,7 +234,8 @@ def goal_use_columns(results: RunResults) -> dict[str, Any]:
     if row is None:
         return dict.fromkeys(GOAL_USE_COLUMNS)
     touched = to_float(row.get("n_touched"))
-    return {"goal_use": to_float(row.get("goal_use")), "goal_use_n_touched": None if touched is None else int(touched)}
+    return {"goal_use": to_float(row.get("goal_use")), "goal_use_n_touched": None if touched is None else int(touched),
+            "goal_use_value_gap": to_float(row.get("value_gap"))}
 
 
 def _probe_row_at_final_step(results: RunResults, name: str, keep: Callable[[dict[str, str]], bool]
