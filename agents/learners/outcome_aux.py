@@ -32,6 +32,7 @@ from typing import Any
 import numpy as np
 import torch
 from stable_baselines3.common.policies import BaseModel
+from stable_baselines3.common.utils import obs_as_tensor
 from torch import nn
 
 from tolman.validation import is_finite_number, positive_int
@@ -140,18 +141,11 @@ def outcome_extractors(policy: Any) -> list[nn.Module]:
     return extractors
 
 
-def _as_tensors(policy: Any, observations: Any) -> Any:
-    if isinstance(observations, Mapping):
-        return {k: torch.as_tensor(np.asarray(v, dtype=np.float32), device=policy.device)
-                for k, v in observations.items()}
-    return torch.as_tensor(np.asarray(observations, dtype=np.float32), device=policy.device)
-
-
 def outcome_loss(policy: Any, observations: Any, labels: np.ndarray) -> tuple[torch.Tensor, float]:
     """The cross-entropy of the outcome heads (summed over :func:`outcome_extractors`) on a batch as the rollout
     buffer stores it (an array or a dict of arrays), and the heads' mean accuracy on it."""
     extractors = outcome_extractors(policy)
-    obs = _as_tensors(policy, observations)
+    obs = obs_as_tensor(observations, policy.device)  # extract_features scales images and one-hots goals
     target = torch.as_tensor(labels, dtype=torch.long, device=policy.device)
     loss = torch.zeros((), device=policy.device)
     correct = 0.0
@@ -228,16 +222,16 @@ class OutcomeReplay:
             ring = self._rings.get(events)
             if ring is None:
                 ring = self._rings[events] = self._new_ring(observations)
-            for i in chosen[-self.capacity:]:
-                slot = ring["next"]
-                if isinstance(observations, Mapping):
-                    for k, v in observations.items():
-                        ring["obs"][k][slot] = v[i]
-                else:
-                    ring["obs"][slot] = observations[i]
-                ring["labels"][slot] = labels[i]
-                ring["next"] = (slot + 1) % self.capacity
-                ring["size"] = min(ring["size"] + 1, self.capacity)
+            chosen = chosen[-self.capacity:]  # more than fit: the newest
+            slots = (ring["next"] + np.arange(chosen.size)) % self.capacity
+            if isinstance(observations, Mapping):
+                for k, v in observations.items():
+                    ring["obs"][k][slots] = np.asarray(v)[chosen]
+            else:
+                ring["obs"][slots] = np.asarray(observations)[chosen]
+            ring["labels"][slots] = labels[chosen]
+            ring["next"] = int((ring["next"] + chosen.size) % self.capacity)
+            ring["size"] = min(ring["size"] + chosen.size, self.capacity)
 
     def _new_ring(self, observations: Any) -> dict[str, Any]:
         if isinstance(observations, Mapping):

@@ -83,6 +83,7 @@ class SequencePPO(RecurrentPPO):
         self.minibatch = MinibatchSpec.parse(minibatch).to_dict() if minibatch is not None else None
         # Saved as a plain mapping (the zip's JSON-able data), parsed where it is used.
         self.outcome_aux = OutcomeAux.parse(outcome_aux).to_dict() if outcome_aux is not None else None
+        self._outcome_spec: OutcomeAux | None = None  # outcome_aux parsed, in _setup_outcome_aux
         self._outcome_labels: np.ndarray | None = None
         self._outcome_replay: OutcomeReplay | None = None
         # Without a seed the orders still need a fixed key for the whole run (and its resumes): drawn once, saved.
@@ -111,16 +112,16 @@ class SequencePPO(RecurrentPPO):
         self._outcome_replay = None
         if getattr(self, "outcome_aux", None) is None:
             self.outcome_aux = None
-            self._outcome_labels = None
+            self._outcome_spec = self._outcome_labels = None
             return
         outcome_extractors(self.policy)  # an extractor without the head fails here, before any rollout
+        self._outcome_spec = OutcomeAux.parse(self.outcome_aux)
         self._outcome_labels = np.zeros((self.n_steps, self.n_envs), dtype=np.int64)
-        aux = OutcomeAux.parse(self.outcome_aux)
-        if aux.replay:
-            self._outcome_replay = OutcomeReplay(aux.replay, self.observation_space)
+        if self._outcome_spec.replay:
+            self._outcome_replay = OutcomeReplay(self._outcome_spec.replay, self.observation_space)
 
     def _excluded_save_params(self) -> list[str]:
-        return [*super()._excluded_save_params(), "_outcome_labels", "_outcome_replay"]
+        return [*super()._excluded_save_params(), "_outcome_spec", "_outcome_labels", "_outcome_replay"]
 
     def _update_info_buffer(self, infos: list[dict[str, Any]], dones: np.ndarray | None = None) -> None:
         # RecurrentPPO.collect_rollouts calls this once per step, before rollout_buffer.add: pos is this step's row.
@@ -137,8 +138,8 @@ class SequencePPO(RecurrentPPO):
         super().train()
 
     def _train_outcome_aux(self) -> None:
-        assert self._outcome_labels is not None and self.outcome_aux is not None
-        aux = OutcomeAux.parse(self.outcome_aux)
+        assert self._outcome_labels is not None and self._outcome_spec is not None
+        aux = self._outcome_spec
         self.policy.set_training_mode(True)
         labels = reach_back(self._outcome_labels, self.rollout_buffer.episode_starts, aux.horizon)
         rng = np.random.default_rng((self.order_seed, self.num_timesteps, 1))
