@@ -117,13 +117,15 @@ def test_the_update_learns_labels_the_features_carry() -> None:
 
 # ------------------------------------------------------------------------------------------- configuration
 def test_the_spec_parses_once_with_defaults_and_names_bad_keys() -> None:
-    assert OutcomeAux.parse({}) == OutcomeAux(1.0, 4, 0, 256) and OutcomeAux.parse({"horizon": 2}).horizon == 2
+    assert OutcomeAux.parse({}) == OutcomeAux(1.0, 4, 0, 256, None)
+    assert OutcomeAux.parse({"horizon": 2}).horizon == 2 and OutcomeAux.parse({"steps": 16}).steps == 16
     assert OutcomeAux.parse({"replay": 512, "batch": 64}).to_dict() == {"coef": 1.0, "horizon": 4, "replay": 512,
-                                                                         "batch": 64}
+                                                                         "batch": 64, "steps": None}
     for bad, match in (({"coef": 0}, r"outcome_aux\.coef"), ({"coef": "x"}, r"outcome_aux\.coef"),
                        ({"horizon": 0}, r"outcome_aux\.horizon"), ({"lag": 1}, "unknown keys"),
                        ({"replay": -1}, r"outcome_aux\.replay"), ({"replay": True}, r"outcome_aux\.replay"),
-                       ({"batch": 1}, r"outcome_aux\.batch"), (1.0, "must be a mapping")):
+                       ({"batch": 1}, r"outcome_aux\.batch"), ({"steps": 0}, r"outcome_aux\.steps"),
+                       ({"steps": 2.5}, r"outcome_aux\.steps"), (1.0, "must be a mapping")):
         with pytest.raises(ValueError, match=match):
             OutcomeAux.parse(bad)
 
@@ -145,7 +147,7 @@ def _recipe(tmp_path: Path, room_extra: str) -> Path:
 
 def test_the_recipe_adds_the_head_and_refuses_what_cannot_carry_it(tmp_path: Path) -> None:
     recipe = load_recipe(str(_recipe(tmp_path, "  outcome_aux: {coef: 0.5}")), "Tolman/RoomSeen-v0")
-    spec = {"coef": 0.5, "horizon": 4, "replay": 0, "batch": 256}
+    spec = {"coef": 0.5, "horizon": 4, "replay": 0, "batch": 256, "steps": None}
     assert recipe.outcome_aux == spec
     assert recipe.resolved_policy_kwargs()["features_extractor_kwargs"] == {"features_dim": 16, "outcome_classes": 3}
     assert recipe.learner_kwargs(2)["outcome_aux"] == spec and recipe.to_dict()["outcome_aux"] == spec
@@ -187,7 +189,7 @@ def test_a_run_records_the_known_outcomes_trains_the_head_and_saves_it(tmp_path:
     assert not torch.equal(head[0], model.policy.features_extractor.outcome_head.weight), "the head trained"
     model.save(tmp_path / "m.zip")
     loaded = SequencePPO.load(tmp_path / "m.zip", device="cpu")
-    assert loaded.outcome_aux == {"coef": 1.0, "horizon": 2, "replay": 0, "batch": 256}
+    assert loaded.outcome_aux == {"coef": 1.0, "horizon": 2, "replay": 0, "batch": 256, "steps": None}
     assert loaded._outcome_labels.shape == (14, 2) and loaded._outcome_replay is None
     torch.testing.assert_close(loaded.policy.features_extractor.outcome_head.weight,
                                model.policy.features_extractor.outcome_head.weight)
@@ -238,3 +240,18 @@ def test_a_run_with_replay_trains_from_it() -> None:
     # Per rollout and env: 2 ending steps reached back over 2 steps (rows 1-2 and 6-7): 4 events, 4 others drawn.
     assert (replay.size(True), replay.size(False)) == (3 * 2 * 4, 3 * 2 * 4)
     assert not torch.equal(head, model.policy.features_extractor.outcome_head.weight)
+
+
+@pytest.mark.parametrize(("steps", "expected"), [(None, 2), (5, 5)])
+def test_steps_sets_the_gradient_steps_per_rollout(steps: int | None, expected: int,
+                                                   monkeypatch: pytest.MonkeyPatch) -> None:
+    """``steps`` unset: the learner's n_epochs (2 here); set: that many, with the replay or without."""
+    import tolman.agents.learners.outcome_aux as outcome_aux
+
+    taken: list[int] = []
+    real_step = outcome_aux._step
+    monkeypatch.setattr(outcome_aux, "_step", lambda *a, **k: (taken.append(1), real_step(*a, **k)))
+    spec = {"coef": 1.0, "horizon": 2, "replay": 64, "batch": 8}
+    model = _model(spec if steps is None else {**spec, "steps": steps})
+    model.learn(total_timesteps=2 * 14 * 2)
+    assert len(taken) == 2 * expected, "two rollouts, each with terminations"

@@ -46,15 +46,18 @@ OUTCOMES: tuple[str, ...] = ("continues", "success", "failure")
 
 @dataclass(frozen=True)
 class OutcomeAux:
-    """The recipe's ``outcome_aux``: ``coef`` of the cross-entropy (> 0), the ``horizon`` in steps (>= 1), and
+    """The recipe's ``outcome_aux``: ``coef`` of the cross-entropy (> 0), the ``horizon`` in steps (>= 1),
     ``replay``: 0 trains on each rollout's own sample only; ``N > 0`` keeps the last ``N`` ending steps and ``N``
     others in memory and trains every gradient step on ``batch`` frames drawn from them, half of each (UNREAL's
-    replayed reward prediction: early in training a rollout holds a handful of touches)."""
+    replayed reward prediction: early in training a rollout holds a handful of touches), and ``steps``: gradient
+    steps per rollout (``None``: the learner's ``n_epochs``). With a replay, more steps than epochs are cheap (a
+    batch of frames through the CNN only) and not confined to one rollout's few touches."""
 
     coef: float = 1.0
     horizon: int = 4
     replay: int = 0
     batch: int = 256
+    steps: int | None = None
 
     @classmethod
     def parse(cls, value: Any, where: str = "outcome_aux") -> OutcomeAux:
@@ -64,9 +67,9 @@ class OutcomeAux:
         """
         if isinstance(value, OutcomeAux):
             return value
-        keys = ["batch", "coef", "horizon", "replay"]
+        keys = ["batch", "coef", "horizon", "replay", "steps"]
         if not isinstance(value, Mapping):
-            raise ValueError(f"{where} must be a mapping {{coef, horizon, replay, batch}}, e.g. {{coef: 1.0, "
+            raise ValueError(f"{where} must be a mapping {{coef, horizon, replay, batch, steps}}, e.g. {{coef: 1.0, "
                              f"horizon: 4}}, got {value!r}")
         unknown = sorted(set(value) - set(keys))
         if unknown:
@@ -81,8 +84,11 @@ class OutcomeAux:
         batch = positive_int(f"{where}.batch", value.get("batch", cls.batch))
         if batch < 2:
             raise ValueError(f"{where}.batch must be >= 2 (half ending steps, half others), got {batch!r}")
+        steps = value.get("steps", cls.steps)
+        if steps is not None:
+            steps = positive_int(f"{where}.steps", steps)
         return cls(coef=float(coef), horizon=positive_int(f"{where}.horizon", value.get("horizon", cls.horizon)),
-                   replay=replay, batch=batch)
+                   replay=replay, batch=batch, steps=steps)
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
