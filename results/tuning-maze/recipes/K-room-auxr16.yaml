@@ -1,8 +1,9 @@
 # K-room-auxr16: K-room-auxr with 16 gradient steps of the outcome task per rollout (outcome_aux.steps; K-room-auxr
 # took n_epochs = 4). Why: K-room-auxr's head was at accuracy ~0.7 on each new rollout until ~100k and 0.9 from
-# ~125k, and its critic's value gap opened at ~120k: 4 steps of 256 frames per rollout is ~470 steps by 120k,
-# where the supervised test (scripts/room_discrimination.py) needed ~1,800 to reach 0.99 near the objects.
-# The steps are cheap (a batch through the CNN only) and draw from the replay, not one rollout's few touches.
+# ~125k, and its critic's value gap opened at ~120k. The supervised test (scripts/room_discrimination.py) reached
+# 0.99 near the objects in ~900 steps of 128 frames with nothing else moving the CNN; here each rollout's 4 task
+# steps sit beside PPO's 16, which move the same CNN for other ends. The steps are cheap (a batch through the CNN
+# only) and draw from the replay, not one rollout's few touches.
 #
 # K-room-auxr: K-room-aux with the outcome task replayed (replay 4096, batch 256): each gradient step of the task
 # draws 128 of the last 4,096 ending steps and 128 of the last 4,096 others. Why: K-room-aux's critic told a coming
