@@ -104,6 +104,18 @@ room: &room
   # touching nothing) / 0.475 / 0.325 / 0.325 without them. The rooms have the maze's Discrete(3).
   action_prior: [0.7, 0.15, 0.15]
   prior_kl: 0.03
+  # The auxiliary outcome task, replayed (candidate K-room-auxr; tolman.agents.learners.outcome_aux): a linear head on
+  # the CNN's features learns whether a step's episode ends within 4 steps at the target, at the other object, or
+  # not, on 128 of the last 4,096 ending steps and 128 of the last 4,096 others per gradient step. Why: without it
+  # the room critic is goal-blind (V before a target touch = V before a wrong one; tolman probe goal-use's value
+  # columns), so no policy gradient teaches goal use, and the policies plateau at touching either object. With it
+  # the critic reads the goal from ~120k (value gap 6-10) and the policies use it by 300k. Same four seeds (dense 0,
+  # dense 3, sparse 0, sparse 3; results/tuning-maze/README.md, "K-room-auxr at 300k"): held-out success at 300k
+  # 0.85 / 0.95 / 0.75 / 0.725 against the previous section's 0.60 / 0.475 / 0.45 / 0.425, goal_use 0.95-0.99 at
+  # all four against 0.87 at one; at 240k (the paper's 1M frames is 250k) 0.575 / 0.775 / 0.55 / 0.70 against
+  # 0.425 / 0.575 / 0.50 / 0.55. At 150k it is no different (0.425 / 0.475 / 0.35 / 0.40 against 0.425 / 0.45 /
+  # 0.325 / 0.625). Cost: 0.87x the steps/s on RoomSeen (results/bench_train_outcome_aux.csv).
+  outcome_aux: {coef: 1.0, horizon: 4, replay: 4096, batch: 256}
 
 # Any Gymnasium env without a tolman spec whose observations are a flat Box (recipes.py: the `vector` section),
 # trained with --potential (tolman.wrappers.RewardSchedule): LunarLander-v3, Testbed/MiniGrid-v0, CartPole-v1.
