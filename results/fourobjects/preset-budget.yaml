@@ -3,6 +3,8 @@
 # A first 60k run of Level 1 (Only Dense, seed 0, tolman train --steps 60k --eval-every 10k, beside two training
 # runs) rose from success 0.075 untrained to 0.225 at 50k: still climbing, so the laptop section's budget is read
 # off these longer curves.
+# Runs on the default recipe from b2c9032 on (its room section carries the replayed outcome task, K-room-auxr), the
+# recipe the laptop section will train.
 description: "FourObjects Level 1 and 2, Only Dense, seed 0, 300k: the curve the laptop section's budget is chosen from"
 wall_time: "not measured yet; the 60k probe ran at about 105 steps/s beside two training runs (3 processes on 2 cores)"
 recipe: default
