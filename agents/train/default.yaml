@@ -110,7 +110,7 @@ room: &room
   # the room critic is goal-blind (V before a target touch = V before a wrong one; tolman probe goal-use's value
   # columns), so no policy gradient teaches goal use, and the policies plateau at touching either object. With it
   # the critic reads the goal from ~120k (value gap 6-10) and the policies use it by 300k. Same four seeds (dense 0,
-  # dense 3, sparse 0, sparse 3; results/tuning-maze/README.md, "K-room-auxr at 300k"): held-out success at 300k
+  # dense 3, sparse 0, sparse 3; results/tuning-maze/README.md, "Four seeds per arm at 300k"): held-out success at 300k
   # 0.85 / 0.95 / 0.75 / 0.725 against the previous section's 0.60 / 0.475 / 0.45 / 0.425, goal_use 0.95-0.99 at
   # all four against 0.87 at one; at 240k (the paper's 1M frames is 250k) 0.575 / 0.775 / 0.55 / 0.70 against
   # 0.425 / 0.575 / 0.50 / 0.55. At 150k it is no different (0.425 / 0.475 / 0.35 / 0.40 against 0.425 / 0.45 /
