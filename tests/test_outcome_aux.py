@@ -109,9 +109,9 @@ def test_the_update_learns_labels_the_features_carry() -> None:
     goals = np.array([0, 1, 2] * 8)
     batch = {"image": np.stack([np.full((3, 16, 16), 80.0 * g, np.float32) for g in goals]),
              "goal": goals[:, None].astype(np.float32)}
-    first = outcome_aux_update(model.policy, batch, goals, coef=1.0, n_epochs=1, max_grad_norm=None)
+    first = outcome_aux_update(model.policy, batch, goals, coef=1.0, steps=1, max_grad_norm=None)
     for _ in range(30):
-        last = outcome_aux_update(model.policy, batch, goals, coef=1.0, n_epochs=5, max_grad_norm=0.5)
+        last = outcome_aux_update(model.policy, batch, goals, coef=1.0, steps=5, max_grad_norm=0.5)
     assert last["loss"] < first["loss"] / 4 and last["accuracy"] == 1.0 and first["n"] == 24.0
 
 

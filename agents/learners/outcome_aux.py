@@ -15,7 +15,7 @@ time limit) for at least ``horizon`` more steps, it terminates within them in su
 it terminates within them otherwise (the rooms' wrong object). ``horizon`` 4 labels the last four frames of an
 approach (about 1.3 m at the rooms' 0.33 m steps), where the object is large in view; the label never reaches back
 past the episode's first step. The sample is every labelled-terminating step of the rollout plus as many others
-drawn at random, so the classes that matter are half of it. ``n_epochs`` gradient steps of ``coef *
+drawn at random, so the classes that matter are half of it. ``n_epochs`` (or ``steps``) gradient steps of ``coef *
 cross-entropy`` on that sample, through the policy's optimiser and gradient clipping. Only the agent's own signals
 are used: termination, and the success flag every episode's end already reports.
 
@@ -171,10 +171,10 @@ def _step(policy: Any, loss: torch.Tensor, coef: float, max_grad_norm: float | N
     policy.optimizer.step()
 
 
-def outcome_aux_update(policy: Any, observations: Any, labels: np.ndarray, *, coef: float, n_epochs: int,
+def outcome_aux_update(policy: Any, observations: Any, labels: np.ndarray, *, coef: float, steps: int,
                        max_grad_norm: float | None, replay: OutcomeReplay | None = None,
                        rng: np.random.Generator | None = None, batch: int = 256) -> dict[str, float]:
-    """``n_epochs`` gradient steps of ``coef * cross-entropy`` through the policy's optimiser and its clipping: on
+    """``steps`` gradient steps of ``coef * cross-entropy`` through the policy's optimiser and its clipping: on
     this sample, or (with ``replay``) on ``batch`` frames drawn from the replay after this sample joins it.
 
     :returns: ``loss`` and ``accuracy`` of the heads on this sample before any step (it is new to them: each rollout
@@ -186,7 +186,7 @@ def outcome_aux_update(policy: Any, observations: Any, labels: np.ndarray, *, co
         if rng is None:
             raise ValueError("outcome_aux_update with a replay needs rng")
         replay.add(observations, labels)
-    for _ in range(n_epochs):
+    for _ in range(steps):
         if replay is None:
             loss, _ = outcome_loss(policy, observations, labels)
         else:

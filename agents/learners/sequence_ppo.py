@@ -151,7 +151,7 @@ class SequencePPO(RecurrentPPO):
         stored = self.rollout_buffer.observations  # (n_steps, n_envs, ...) until the PPO epochs flatten it
         batch = ({k: v[rows, envs] for k, v in stored.items()} if isinstance(stored, dict) else stored[rows, envs])
         steps = self.n_epochs if aux.steps is None else aux.steps
-        result = outcome_aux_update(self.policy, batch, labels[rows, envs], coef=aux.coef, n_epochs=steps,
+        result = outcome_aux_update(self.policy, batch, labels[rows, envs], coef=aux.coef, steps=steps,
                                     max_grad_norm=self.max_grad_norm, replay=self._outcome_replay, rng=rng,
                                     batch=aux.batch)
         self.logger.record("train/outcome_aux_loss", result["loss"])
