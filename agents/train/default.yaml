@@ -114,7 +114,7 @@ room: &room
   # 0.85 / 0.95 / 0.75 / 0.725 against the previous section's 0.60 / 0.475 / 0.45 / 0.425, goal_use 0.95-0.99 at
   # all four against 0.87 at one; at 240k (the paper's 1M frames is 250k) 0.575 / 0.775 / 0.55 / 0.70 against
   # 0.425 / 0.575 / 0.50 / 0.55. At 150k it is no different (0.425 / 0.475 / 0.35 / 0.40 against 0.425 / 0.45 /
-  # 0.325 / 0.625). Cost: 0.87x the steps/s on RoomSeen (results/bench_train_outcome_aux.csv).
+  # 0.325 / 0.625). Cost on RoomSeen, end to end: 0.87x and 0.97x in two idle runs (bench_train_outcome_aux.csv, _room_default.csv).
   outcome_aux: {coef: 1.0, horizon: 4, replay: 4096, batch: 256}
 
 # Any Gymnasium env without a tolman spec whose observations are a flat Box (recipes.py: the `vector` section),
