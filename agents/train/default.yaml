@@ -81,7 +81,14 @@ maze: &maze
 room: &room
   algo: RecurrentPPO
   policy: MultiInputLstmPolicy
-  n_steps: 128
+  # 64-step rollouts (512 steps of 8 envs), half the maze's (candidate K-room-auxr-n64, results/tuning-maze/README.md,
+  # "Shorter rollouts"): twice the policy updates per env step, at the same 4 epochs of 4 minibatches of 32-step
+  # chunks. Why: the rooms' training success tracks their held-out success, so they are limited by learning speed,
+  # not by the unseen walls; at 128 steps 150k env steps are only ~2,300 gradient steps. Four seeds (sparse 3,
+  # sparse 0, dense 0, dense 3) at 150k: held-out success 0.70 / 0.725 / 0.40 / 0.525 against 128 steps' 0.40 / 0.35
+  # / 0.425 / 0.475, and goal_use 0.79-0.95 at all four, against +0.02 to +0.20: the first room recipe whose
+  # policies use their goal by 150k. About 6 % slower per env step (282 vs 299 steps/s side by side).
+  n_steps: 64
   minibatch: *chunks
   n_epochs: 4
   learning_rate: 5.0e-4
