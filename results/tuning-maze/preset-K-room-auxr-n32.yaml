@@ -1,0 +1,42 @@
+description: 'tuning-maze K-room-auxr-n32 (32-step rollouts) on RoomSeen (eval RoomUnseen), 150k, at the four seeds of the other room candidates: sparse 3, sparse 0, dense 0, dense 3'
+wall_time: 'not measured: four times the updates per env step of K-room-auxr (about 10 min per trial on one core)'
+recipe: recipes/K-room-auxr-n32.yaml
+cpus_per_trial: 1
+probes: [goal-use]
+grid:
+- envs:
+  - Tolman/RoomSeen-v0
+  schedules:
+  - sparse
+  seeds:
+  - 3
+  steps: 150k
+  train:
+    eval_every: 15k
+- envs:
+  - Tolman/RoomSeen-v0
+  schedules:
+  - dense
+  seeds:
+  - 0
+  steps: 150k
+  train:
+    eval_every: 15k
+- envs:
+  - Tolman/RoomSeen-v0
+  schedules:
+  - sparse
+  seeds:
+  - 0
+  steps: 150k
+  train:
+    eval_every: 15k
+- envs:
+  - Tolman/RoomSeen-v0
+  schedules:
+  - dense
+  seeds:
+  - 3
+  steps: 150k
+  train:
+    eval_every: 15k
