@@ -21,7 +21,7 @@ from tolman.agents.train.envs import check_env_id, eval_split_for
 from tolman.agents.train.recipes import load_recipe
 from tolman.agents.train.transition_points import resolve_c_points
 from tolman.gallery import env_class
-from tolman.registry import check_ids, env_constructor, get_spec, specs
+from tolman.registry import BUILTIN_SPECS, check_ids, env_constructor, get_spec, specs
 
 CROSS = "tolman.mazes.cross_maze:CrossMazeEnv"
 
@@ -85,7 +85,8 @@ def test_budget_must_be_increasing() -> None:
 
 def test_the_user_maze_is_registered_from_outside_the_package() -> None:
     spec = get_spec(USER_ID)
-    assert spec is specs()[-1] and spec.family == "maze" and spec.budget is None
+    # after every built-in id; other tests may register mazes of their own later, so not necessarily the last one
+    assert specs().index(spec) >= len(BUILTIN_SPECS) and spec.family == "maze" and spec.budget is None
     assert Path(spec.kwargs["layout"]).parent == USER_DIR
     assert not Path(spec.kwargs["layout"]).is_relative_to(Path(tolman.__file__).parent.parent)
     env = gym.make(f"{USER_MODULE}:{USER_ID}", obs_width=16, obs_height=16)
