@@ -87,7 +87,8 @@ room: &room
   # not by the unseen walls; at 128 steps 150k env steps are only ~2,300 gradient steps. Four seeds (sparse 3,
   # sparse 0, dense 0, dense 3) at 150k: held-out success 0.70 / 0.725 / 0.40 / 0.525 against 128 steps' 0.40 / 0.35
   # / 0.425 / 0.475, and goal_use 0.79-0.95 at all four, against +0.02 to +0.20: the first room recipe whose
-  # policies use their goal by 150k. About 6 % slower per env step (282 vs 299 steps/s side by side).
+  # policies use their goal by 150k. Cost, idle, end to end: 343.0 against 398.1 steps/s (0.86x;
+  # results/bench_train_room_n64.csv).
   n_steps: 64
   minibatch: *chunks
   n_epochs: 4

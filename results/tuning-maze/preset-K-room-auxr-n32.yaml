@@ -1,5 +1,5 @@
 description: 'tuning-maze K-room-auxr-n32 (32-step rollouts) on RoomSeen (eval RoomUnseen), 150k, at the four seeds of the other room candidates: sparse 3, sparse 0, dense 0, dense 3'
-wall_time: 'not measured: four times the updates per env step of K-room-auxr (about 10 min per trial on one core)'
+wall_time: 'about 11-13 min per trial on one core alone (0.81x K-room-auxr per env step, idle); 19 min with 3-4 processes on 2 cores'
 recipe: recipes/K-room-auxr-n32.yaml
 cpus_per_trial: 1
 probes: [goal-use]

@@ -1,6 +1,6 @@
 description: K-room-auxr-n64 (64-step rollouts) towards the issue's 10 seeds of Only Sparse and Only Dense on RoomSeen (eval RoomUnseen), 150k; preset-K-room-auxr-n64.yaml runs sparse 0, 3 and
   dense 0, 3
-wall_time: about 8-10 min per trial on one core, two at a time
+wall_time: about 10-12 min per trial on one core, two at a time (measured 9m59s-12m)
 probes: [goal-use]
 recipe: recipes/K-room-auxr-n64.yaml
 cpus_per_trial: 1
