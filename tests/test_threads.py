@@ -194,7 +194,8 @@ def test_bench_rnd_variant_trains_the_bonus_as_the_trainer_does(monkeypatch: pyt
     assert updates == [] and plain.variant == ""
     row = measure_train_speed("Tolman/RoomSeen-v0", "default", 64, n_envs=2, zero_cost=True, variant="rnd")
     assert row.variant == "rnd" and row.steps > 0
-    assert len(updates) == row.steps // (2 * 128) + 1  # one predictor update per rollout, the warm-up's included
+    rollout = 2 * load_recipe("default", "Tolman/RoomSeen-v0").n_steps  # the room section's, not a literal
+    assert len(updates) == row.steps // rollout + 1  # one predictor update per rollout, the warm-up's included
 
 
 @pytest.mark.parametrize(("variant", "match"), [
