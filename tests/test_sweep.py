@@ -157,7 +157,11 @@ def test_builtin_presets_expand_to_the_documented_grids() -> None:
     assert {t.schedule for t in rooms} == set(BUILTIN_SCHEDULES) and {t.seed for t in rooms} == set(range(5))
     assert {t.schedule for t in cross} == {"sparse", "dense", "s2d-c1", "s2d-c2", "s2d-c3", "d2s-c2"}
     assert {t.seed for t in cross} == set(range(5)) and all(t.env_kwargs == {"held_out_goal": 2} for t in cross)
+    four = [t for t in laptop if t.env_id == "Tolman/FourObjects-Level1-v0"]
+    assert {t.schedule for t in four} == {"dense", "s2d-c1", "s2d-c2", "s2d-c3"} and {t.seed for t in four} == {0, 1, 2}
+    assert len(laptop) == len(rooms) + len(cross) + len(four) == 45 + 30 + 12
     assert {t.steps for t in rooms} == {150_000} and {t.steps for t in cross} == {250_000}  # measured budgets
+    assert {t.steps for t in four} == {300_000}
     paper = load_preset("paper")
     trials = expand(paper.groups)
     validate(trials)

@@ -11,9 +11,10 @@
 # Whole preset, estimated from those per-trial times on 2 cores: 45 x 7.5 + 30 x 19 core-minutes / 2 = about 7.6 h;
 # measured in the laptop sweep itself (74 trials): 8.7 and 19.2 min per trial on average, so about 8.1 h. A cross-maze
 # run that fails takes longest (up to 28 min): each of its 12 evaluation episodes runs to the evaluation's 5,000-step
-# cap (an episode cut there counts as a failure at the 20,000-step limit).
-description: "RoomSeen (eval RoomUnseen) x 9 schedules x 5 seeds at 150k; CrossMaze goal 2 held out x 6 schedules x 5 seeds at 250k"
-wall_time: "about 8.1 hours on 2 CPU cores, from measured per-trial wall times (8.7 min per room trial, 19.2 min per cross-maze trial on average, one per core; results/README.md)"
+# cap (an episode cut there counts as a failure at the 20,000-step limit). The FourObjects section (12 x 25 min / 2)
+# adds about 2.5 h; it came after the committed laptop grid and has not run as part of it yet.
+description: "RoomSeen (eval RoomUnseen) x 9 schedules x 5 seeds at 150k; CrossMaze goal 2 held out x 6 schedules x 5 seeds at 250k; FourObjects Level 1 x 4 schedules x 3 seeds at 300k"
+wall_time: "about 10.6 hours on 2 CPU cores, from measured per-trial wall times (8.7 min per room trial, 19.2 min per cross-maze trial on average, 25 min per FourObjects trial, one per core; results/README.md, results/fourobjects)"
 recipe: default
 cpus_per_trial: 1
 probes: [sharpness]                      # SAM sharpness of the final checkpoint, about 20 s per trial
@@ -29,3 +30,13 @@ grid:
     seeds: 0-4
     steps: 250k
     train: {eval_every: 25k}             # an evaluation of 20,000-step episodes costs up to 60k steps
+  # FourObjects Level 1 (issue 25): the paper's Level-1 schedules (its C1/C2/C3 rows and Only Dense, C5), three-stage
+  # S2D with the points scaled to 300k (stage 2 from 60k/120k/180k, stage 3 one unit later). 300k is the measured
+  # budget: Only Dense on the 64-step room section leaves the goal-blind plateau (success ~ a quarter of touches)
+  # after 200k and reaches 0.70 at 300k with goal_use 1.00 (results/fourobjects, seed 0); ~25 min per trial on one
+  # core. Level 2 has no measured budget yet (its objects move, a harder task).
+  - envs: [Tolman/FourObjects-Level1-v0]
+    schedules: [dense, s2d-c1, s2d-c2, s2d-c3]
+    seeds: 0-2
+    steps: 300k
+    train: {eval_every: 25k}
