@@ -69,10 +69,11 @@ def test_clopper_pearson_known_values() -> None:
 
 
 def test_runs_csv_gets_the_exact_intervals_last(tmp_path: Path) -> None:
+    from tolman.agents.leaderboard.latent import LATENT_COLUMNS
     from tolman.agents.leaderboard.tables import CP_COLUMNS, FINAL_EVAL_COLUMNS, GOAL_USE_COLUMNS, RUN_COLUMNS, collect
 
-    # appended (then the final evaluation's, then goal use's): every earlier column reads as before
-    appended = (*CP_COLUMNS, *FINAL_EVAL_COLUMNS, *GOAL_USE_COLUMNS)
+    # appended (then the final evaluation's, goal use's, the latent maze's): every earlier column reads as before
+    appended = (*CP_COLUMNS, *FINAL_EVAL_COLUMNS, *GOAL_USE_COLUMNS, *LATENT_COLUMNS)
     assert RUN_COLUMNS[-len(appended):] == appended
     fake_run(tmp_path, "dense", 0, [0.0, 0.75])  # 12 episodes: 9 successes, success_tight 0.375 (4.5: no interval)
     (row,), _ = collect([tmp_path])

@@ -23,7 +23,7 @@ __all__ = ["markdown", "plot_curves", "plot_profiles", "section_title", "slug"]
 
 #: Metrics shown in the Markdown table, in order (others stay in the CSV).
 _TABLE_METRICS = ("success_rate", "success_tight", "success_auc", "episode_length", "episode_length_median",
-                  "sharpness")
+                  "sharpness", "map_choice_rate", "errors_after_onset", "errors_final")
 #: Metrics with a probability-of-improvement table in the Markdown (all are in improvement.csv): success within
 #: the tight limit where eval.csv has it (success within the 5,000-step evaluation cap saturates in the mazes), and
 #: episode length.

@@ -33,6 +33,7 @@ from typing import Any
 import numpy as np
 
 from tolman.agents.leaderboard.copies import COPY_COLUMNS, flag_copies
+from tolman.agents.leaderboard.latent import LATENT_COLUMNS, latent_columns
 from tolman.agents.leaderboard.stats import DEFAULT_REPS, iqm_estimates, poi_estimates
 from tolman.agents.rundir.files import read_csv
 from tolman.agents.rundir.git_state import tree_id
@@ -52,23 +53,25 @@ CP_COLUMNS = ("success_rate_ci_low", "success_rate_ci_high", "success_tight_ci_l
 #: Metric -> direction: +1 higher is better, -1 lower is better, 0 no direction (no probability of improvement).
 METRICS: dict[str, int] = {"success_rate": 1, "success_tight": 1, "success_auc": 1, "episode_length": -1,
                            "episode_length_median": -1, "return": 1, "sharpness": 0, "map_choice_rate": 1,
-                           "final_eval_success": 1, "goal_use": 1, "goal_use_value_gap": 1}
+                           "final_eval_success": 1, "goal_use": 1, "goal_use_value_gap": 1,
+                           "errors_after_onset": -1, "errors_final": -1}
 #: ``tolman probe final-eval``'s figure of the run (:func:`final_eval_columns`): its success within the cap over
 #: ``final_eval_n`` episodes of its primary goal group at its final step, with the exact 95 % interval; appended
-#: after :data:`CP_COLUMNS`, so every earlier column of runs.csv reads as before.
+#: after :data:`CP_COLUMNS`, so every earlier column of runs.csv reads as before. The latent maze's error figures
+#: (:mod:`~tolman.agents.leaderboard.latent`, ``LATENT_COLUMNS``) come after goal use's.
 FINAL_EVAL_COLUMNS = ("final_eval_success", "final_eval_n", "final_eval_limit", "final_eval_ci_low",
                       "final_eval_ci_high")
 #: ``tolman probe goal-use``'s figure of the run (:func:`goal_use_columns`, the object rooms): ``goal_use`` at the
 #: final checkpoint and the touches of its true-goal pass, then (appended later) its critic's ``value_gap``;
 #: appended last.
 GOAL_USE_COLUMNS = ("goal_use", "goal_use_n_touched", "goal_use_value_gap")
-_RUN_METRICS = tuple(m for m in METRICS if m not in FINAL_EVAL_COLUMNS + GOAL_USE_COLUMNS)
+_RUN_METRICS = tuple(m for m in METRICS if m not in FINAL_EVAL_COLUMNS + GOAL_USE_COLUMNS + LATENT_COLUMNS)
 RUN_COLUMNS = ("run", "run_dir", "status", "env", "kwargs", "split", "recipe", "schedule", "stages", "switch_steps",
                "switched_at", "seed", "steps", "num_timesteps", "max_episode_steps", "eval_protocol", "final_step",
                "n_episodes",
                "n_unfinished", *_RUN_METRICS, "map_choice_n", "wall_s", "code_version", "git_sha", "git_dirty",
                "tolman_version",
-               *COPY_COLUMNS, *CP_COLUMNS, *FINAL_EVAL_COLUMNS, *GOAL_USE_COLUMNS)
+               *COPY_COLUMNS, *CP_COLUMNS, *FINAL_EVAL_COLUMNS, *GOAL_USE_COLUMNS, *LATENT_COLUMNS)
 BOARD_COLUMNS = ("env", "kwargs", "split", "recipe", "schedule", "steps", "n_runs", "n_incomplete", "metric", "iqm",
                  "mean", "ci_low", "ci_high")
 POI_COLUMNS = ("env", "kwargs", "split", "recipe", "steps", "metric", "method", "baseline", "n_method", "n_baseline",
@@ -294,7 +297,7 @@ def run_row(results: RunResults) -> dict[str, Any]:
         "wall_s": _wall_s(m),
         "code_version": code_version(m), "git_sha": git.get("sha"), "git_dirty": git.get("dirty"),
         "tolman_version": (m.get("versions") or {}).get("tolman"), **_cp_columns(results),
-        **final_eval_columns(results), **goal_use_columns(results),
+        **final_eval_columns(results), **goal_use_columns(results), **latent_columns(results.run_dir, m),
     }
     return row
 
