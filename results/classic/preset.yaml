@@ -6,7 +6,7 @@
 # periodic evaluations are capped at the tight limit, 500 steps (7-19x these mazes' shortest paths of 26-71 steps,
 # docs/classic.md): an evaluation costs at most 6,000 steps instead of 60,000, and success_tight is the same.
 description: "Detour, Shortcut x {sparse, dense, s2d-c1}; LatentMaze x {sparse, none>sparse@50k, none, s2d-c1}; seeds 0-2, 150k"
-wall_time: "about 15 min per trial on one core (estimated from the cross maze's 250k trials); 30 trials"
+wall_time: "about 7-11 min per trial on one core, two at a time (the first 7 trials: 434-665 s); 30 trials, about 2.5 h on 2 cores"
 recipe: default
 cpus_per_trial: 1
 grid:
