@@ -32,9 +32,9 @@ grid:
     train: {eval_every: 25k}             # an evaluation of 20,000-step episodes costs up to 60k steps
   # FourObjects Level 1 (issue 25): the paper's Level-1 schedules (its C1/C2/C3 rows and Only Dense, C5), three-stage
   # S2D with the points scaled to 300k (stage 2 from 60k/120k/180k, stage 3 one unit later). 300k is the measured
-  # budget: Only Dense on the 64-step room section leaves the goal-blind plateau (success ~ a quarter of touches)
-  # after 200k and reaches 0.70 at 300k with goal_use 1.00 (results/fourobjects, seed 0); ~25 min per trial on one
-  # core. Level 2 has no measured budget yet (its objects move, a harder task).
+  # budget: on the 64-step room section Only Dense leaves the goal-blind plateau (success ~ a quarter of touches)
+  # at 175-200k and reaches 0.625-0.70 at 300k at seeds 0-2, goal_use 0.91-1.00 (results/fourobjects, "Level 1
+  # against the paper's ordering"); 17-26 min per trial on one core. Level 2 has no measured budget yet.
   - envs: [Tolman/FourObjects-Level1-v0]
     schedules: [dense, s2d-c1, s2d-c2, s2d-c3]
     seeds: 0-2
