@@ -24,6 +24,7 @@ from typing import Any
 
 import numpy as np
 
+from tolman.agents.leaderboard.latent import ERRORS_KEY
 from tolman.agents.rundir.files import atomic_write_csv, read_csv, save_figure
 
 __all__ = ["GROUP_KEYS", "METRICS", "Metric", "RunCurves", "add_curves_parser", "load_run", "plot_curves",
@@ -73,7 +74,7 @@ METRICS: dict[str, Metric] = {
     # The auxiliary outcome head's accuracy on each rollout's balanced sample before it trains on it (outcome_aux).
     "outcome_aux_accuracy": Metric("train/outcome_aux_accuracy", None, "outcome head accuracy (new rollout)", True),
     # The latent maze's errors per trial (its episode_metrics), per training episode.
-    "blind_alley_entries": Metric("diagnostics/blind_alley_entries", None, "blind-alley entries per episode", False),
+    "blind_alley_entries": Metric(ERRORS_KEY, None, "blind-alley entries per episode", False),
 }
 
 _SOURCES = ("train", "eval")

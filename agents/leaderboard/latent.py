@@ -29,6 +29,7 @@ import numpy as np
 
 from tolman.agents.rundir.files import read_csv
 from tolman.agents.rundir.results import to_float
+from tolman.potentials import REWARD_FREE
 
 __all__ = ["ERRORS_KEY", "LATENT_COLUMNS", "ONSET_WINDOW", "latent_columns", "reward_onset"]
 
@@ -37,7 +38,6 @@ __all__ = ["ERRORS_KEY", "LATENT_COLUMNS", "ONSET_WINDOW", "latent_columns", "re
 ONSET_WINDOW = 50_000
 ERRORS_KEY = "diagnostics/blind_alley_entries"
 LATENT_COLUMNS = ("reward_onset", "errors_after_onset", "errors_final")
-_UNPAID = "none"  # the reward-free mode (tolman.schedules): the learner is paid 0
 
 
 def reward_onset(manifest: Mapping[str, Any]) -> int | None:
@@ -45,10 +45,10 @@ def reward_onset(manifest: Mapping[str, Any]) -> int | None:
     stages = (manifest.get("schedule") or {}).get("stages") or []
     if not stages:
         return None
-    if str(stages[0]) != _UNPAID:
+    if str(stages[0]) != REWARD_FREE:
         return 0
     paid = [int(e["step"]) for e in manifest.get("stage_switches") or []
-            if isinstance(e, Mapping) and e.get("step") is not None and str(e.get("mode")) != _UNPAID]
+            if isinstance(e, Mapping) and e.get("step") is not None and str(e.get("mode")) != REWARD_FREE]
     return min(paid) if paid else None
 
 
