@@ -11,6 +11,10 @@ and on RoomSeen chunked minibatches it cuts the update's time by about a quarter
 Orders are seeded by ``(seed, num_timesteps)`` at each update, so two epochs draw different orders, a fixed seed
 gives the same orders, and a run resumed from a checkpoint draws the orders an uninterrupted run would have.
 
+``rollout_switch`` (the recipe key of the same name) shortens the rollouts from a step on
+(:mod:`tolman.agents.learners.rollout_switch`): after the update at the first rollout boundary at or after its
+``at``, ``n_steps`` and the rollout buffer are replaced, and the step is kept in ``rollout_switched_at``.
+
 ``outcome_aux`` (the recipe key of the same name) adds an auxiliary update before each rollout's PPO epochs: the
 features learn to tell a step that ends the episode in success from one that ends it otherwise
 (:mod:`tolman.agents.learners.outcome_aux`). Its sample is drawn from the same ``(seed, num_timesteps)`` key.
@@ -36,6 +40,7 @@ from tolman.agents.learners.outcome_aux import (
     outcome_labels,
     reach_back,
 )
+from tolman.agents.learners.rollout_switch import RolloutSwitch
 from tolman.agents.learners.sequence_buffer import MinibatchSpec, SequenceDictRolloutBuffer, SequenceRolloutBuffer
 
 __all__ = ["SequencePPO", "lstm_over_pieces"]
@@ -71,12 +76,14 @@ class SequencePPO(RecurrentPPO):
     :param outcome_aux: the auxiliary outcome task (an :class:`~tolman.agents.learners.outcome_aux.OutcomeAux` or
         its recipe mapping ``{coef, horizon}``), or None for none; it needs a features extractor with an
         ``outcome_head`` (``CompactCNN(outcome_classes=3)``).
+    :param rollout_switch: shorter rollouts from a step on (a
+        :class:`~tolman.agents.learners.rollout_switch.RolloutSwitch` or its mapping ``{at, n_steps}``), or None.
     :param kwargs: RecurrentPPO's own arguments.
     """
 
     def __init__(self, policy: Any, env: Any, minibatch: MinibatchSpec | Mapping[str, Any] | None = None,
                  _init_setup_model: bool = True, outcome_aux: OutcomeAux | Mapping[str, Any] | None = None,
-                 **kwargs: Any) -> None:
+                 rollout_switch: RolloutSwitch | Mapping[str, Any] | None = None, **kwargs: Any) -> None:
         if kwargs.pop("batch_size", None) is not None:
             raise ValueError("SequencePPO: batch_size is replaced by minibatch (sequences and count); drop it")
         super().__init__(policy, env, batch_size=None, _init_setup_model=False, **kwargs)
@@ -86,6 +93,9 @@ class SequencePPO(RecurrentPPO):
         self._outcome_spec: OutcomeAux | None = None  # outcome_aux parsed, in _setup_outcome_aux
         self._outcome_labels: np.ndarray | None = None
         self._outcome_replay: OutcomeReplay | None = None
+        self.rollout_switch = (RolloutSwitch.parse(rollout_switch, base_n_steps=self.n_steps).to_dict()
+                               if rollout_switch is not None else None)
+        self.rollout_switched_at: int | None = None  # the step the switch landed at, once it has
         # Without a seed the orders still need a fixed key for the whole run (and its resumes): drawn once, saved.
         self.order_seed = int(self.seed) if self.seed is not None else int(np.random.SeedSequence().entropy)
         if _init_setup_model:
@@ -97,15 +107,18 @@ class SequencePPO(RecurrentPPO):
         super()._setup_model()
         # An instance attribute, not a policy subclass: checkpoints keep sb3-contrib's policy class (and load with it).
         self.policy._process_sequence = lstm_over_pieces  # type: ignore[method-assign]
-        stock = self.rollout_buffer
-        dict_obs = isinstance(stock, RecurrentDictRolloutBuffer)
+        self.rollout_buffer = self._sequence_buffer(self.rollout_buffer)
+        self._setup_outcome_aux()
+
+    def _sequence_buffer(self, like: RecurrentDictRolloutBuffer | Any) -> SequenceRolloutBuffer:
+        """A sequence buffer of ``n_steps`` rows with ``like``'s observation kind and hidden-state shape."""
+        dict_obs = isinstance(like, RecurrentDictRolloutBuffer)
         buffer_cls = SequenceDictRolloutBuffer if dict_obs else SequenceRolloutBuffer
-        self.rollout_buffer = buffer_cls(
-            self.n_steps, self.observation_space, self.action_space, stock.hidden_state_shape, self.device,
+        return buffer_cls(
+            self.n_steps, self.observation_space, self.action_space, like.hidden_state_shape, self.device,
             gamma=self.gamma, gae_lambda=self.gae_lambda, n_envs=self.n_envs,
             minibatch=MinibatchSpec.parse(self.minibatch), seed=self.order_seed,
         )
-        self._setup_outcome_aux()
 
     def _setup_outcome_aux(self) -> None:
         # getattr: a checkpoint saved before outcome_aux existed loads without the attribute.
@@ -136,6 +149,26 @@ class SequencePPO(RecurrentPPO):
             self._train_outcome_aux()
         self.rollout_buffer.reseed(self.order_seed, self.num_timesteps)
         super().train()
+        self.logger.record("train/n_steps", self.n_steps)
+        self._maybe_switch_rollouts()
+
+    def _maybe_switch_rollouts(self) -> None:
+        """Shorten the rollouts once ``num_timesteps`` (this update's boundary) reaches the switch's ``at``.
+
+        Here, after the update and before the next collection, the buffer holds nothing that is still needed, and
+        learn() reads ``n_steps`` and ``rollout_buffer`` afresh for every rollout. A checkpoint saved later keeps
+        the short ``n_steps``, so a resumed run builds the short buffer from the start.
+        """
+        switch = getattr(self, "rollout_switch", None)  # a checkpoint saved before the key loads without it
+        if switch is None or getattr(self, "rollout_switched_at", None) is not None:
+            return
+        if self.num_timesteps < int(switch["at"]):
+            return
+        self.n_steps = int(switch["n_steps"])
+        self.rollout_buffer = self._sequence_buffer(self.rollout_buffer)
+        if self._outcome_labels is not None:
+            self._outcome_labels = np.zeros((self.n_steps, self.n_envs), dtype=np.int64)
+        self.rollout_switched_at = int(self.num_timesteps)
 
     def _train_outcome_aux(self) -> None:
         assert self._outcome_labels is not None and self._outcome_spec is not None

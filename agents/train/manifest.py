@@ -11,8 +11,6 @@ from typing import TYPE_CHECKING, Any
 
 import torch
 
-from tolman.agents.train.config import budget_timesteps
-
 if TYPE_CHECKING:
     from tolman.agents.train.config import TrainConfig
     from tolman.agents.train.envs import EvalSplit
@@ -130,15 +128,17 @@ def initial_manifest(
     * ``ent_before``, ``ent_after``, ``seed``, ``n_envs``, ``vec_env`` (the kind) and ``vec_env_workers`` (for
       ``shared``: its blocks of envs, each stepped by one process);
     * the budget: ``steps`` as asked (also ``config.steps``), ``rollout`` (``n_steps * n_envs``, the env steps
-      between updates) and ``budget_timesteps``, the step the run ends at, ``ceil(steps / rollout) * rollout``,
-      resumed or not; the live ``num_timesteps`` (below) is the step trained so far, ``budget_timesteps`` once
-      complete;
+      between updates; the first rollouts' under a recipe's ``rollout_switch``) and ``budget_timesteps``, the step
+      the run ends at, ``ceil(steps / rollout) * rollout`` (on the shorter rollouts' grid once a ``rollout_switch``
+      lands before ``steps``: :meth:`Recipe.budget_timesteps`), resumed or not; the live ``num_timesteps``
+      (below) is the step trained so far, ``budget_timesteps`` once complete;
     * ``recipe``: the resolved recipe (:meth:`Recipe.to_dict`);
     * ``versions``, ``git``, ``hardware``: provenance (:func:`package_versions`,
       :func:`~tolman.agents.rundir.git_state.git_info`, :func:`hardware_info`);
     * live fields, updated during the run: ``status`` (``running`` | ``interrupted`` | ``failed`` | ``complete``),
       ``resumable``, ``num_timesteps``, ``stage_switches`` (``[{"stage", "mode", "step", "env"}]``: the step at
       which each env began its first episode in that stage), ``steps_per_s``, ``checkpoints`` (file names),
+      ``rollout_switched_at`` (the step a recipe's ``rollout_switch`` landed at; None before it or without one),
       ``sessions`` (``[{"started_at", "updated_at", "start_step", "end_step", "steps_per_s", "git",
       "versions"}]``, one per session; ``updated_at`` is its last manifest write, so a session's wall time is
       ``updated_at - started_at`` even when it was killed; a resumed run may span code versions, and each
@@ -164,7 +164,7 @@ def initial_manifest(
         "seed": cfg.seed,
         "steps": cfg.steps,
         "rollout": recipe.n_steps * n_envs,
-        "budget_timesteps": budget_timesteps(cfg.steps, recipe.n_steps * n_envs),
+        "budget_timesteps": recipe.budget_timesteps(cfg.steps, n_envs),
         "num_timesteps": point.start,
         "n_envs": n_envs,
         "vec_env": cfg.vec_env,
@@ -176,6 +176,7 @@ def initial_manifest(
         "status": "running",
         "resumable": True,
         "stage_switches": list(ckpt.state.get("stage_switches", [])) if ckpt else [],
+        "rollout_switched_at": (point.old or {}).get("rollout_switched_at"),
         "steps_per_s": None,
         "checkpoints": point.checkpoints(),
         "sessions": [*(point.old or {}).get("sessions", []), session],

@@ -31,7 +31,9 @@ code; ``--recipe PATH.yaml`` takes any file of the same shape. A section holds
   ``outcome_aux`` (optional: an auxiliary loss that teaches the features whether a step's episode ends within
   ``horizon`` steps in success, in failure or not, on a rebalanced sample of each rollout, ``{coef: 1.0,
   horizon: 4}`` by default; it needs ``minibatch`` and the ``CompactCNN`` extractor, see
-  :mod:`tolman.agents.learners.outcome_aux`).
+  :mod:`tolman.agents.learners.outcome_aux`), ``rollout_switch`` (optional: shorter rollouts from a step on,
+  ``{at: 50000, n_steps: 32}``, where ``n_steps`` divides the section's; it needs ``minibatch``, see
+  :mod:`tolman.agents.learners.rollout_switch`).
 
 A section is looked up by the env's id, then by its spec's ``family`` (``maze``, ``room``; see
 :class:`tolman.spec.MazeSpec`), then, for an env without a tolman spec whose observation space is a flat ``Box``
@@ -64,7 +66,7 @@ _ALGOS = ("RecurrentPPO", "PPO")
 VECTOR_SECTION = "vector"
 _TOLMAN_KEYS = ("algo", "policy", "policy_kwargs", "env_kwargs", "eval", "rnd", "n_envs", "normalize", "minibatch",
                 "threads", "vec_env", "action_prior", "entropy_floor",
-                "action_floor", "prior_kl", "outcome_aux")
+                "action_floor", "prior_kl", "outcome_aux", "rollout_switch")
 #: ``batch_size`` value meaning "the whole rollout" (n_steps x n_envs).
 ROLLOUT_BATCH = "rollout"
 _NORMALIZE_KEYS = {"norm_obs": False, "norm_reward": True, "clip_reward": 10.0}
@@ -123,6 +125,8 @@ class Recipe:
     :ivar outcome_aux: the auxiliary outcome task ``{coef, horizon}`` (does a step's episode end within ``horizon``
         steps in success, in failure, or not), validated, or None for none; see
         :mod:`tolman.agents.learners.outcome_aux`.
+    :ivar rollout_switch: ``{at, n_steps}``: rollouts of ``n_steps`` from the first rollout boundary at or after
+        ``at`` on, validated, or None for none; see :mod:`tolman.agents.learners.rollout_switch`.
     :ivar source: the YAML file the section came from.
     :ivar section: the section's key in that file (the env id, its family, or ``"*"``).
     """
@@ -146,6 +150,7 @@ class Recipe:
     action_floor: float | None = None
     prior_kl: float | None = None
     outcome_aux: dict[str, Any] | None = None
+    rollout_switch: dict[str, int] | None = None
     source: str = ""
     section: str = ""
 
@@ -158,6 +163,14 @@ class Recipe:
     def n_steps(self) -> int:
         """Steps per env per rollout: the recipe's ``n_steps``, else the learner's own default."""
         return int(self.hyperparams.get("n_steps", _learner_defaults(self.algo)["n_steps"]))
+
+    def budget_timesteps(self, steps: int, n_envs: int) -> int:
+        """The ``num_timesteps`` a run of budget ``steps`` with ``n_envs`` envs ends at, resumed or not: the first
+        rollout boundary >= ``steps``, on the shorter rollouts' grid when a ``rollout_switch`` lands before it."""
+        from tolman.agents.learners.rollout_switch import RolloutSwitch, budget_with_switch
+
+        switch = RolloutSwitch.parse(self.rollout_switch) if self.rollout_switch is not None else None
+        return budget_with_switch(steps, self.n_steps * int(n_envs), switch, int(n_envs))
 
     def learner_kwargs(self, n_envs: int) -> dict[str, Any]:
         """RecurrentPPO keyword arguments for a run with ``n_envs`` envs: ``hyperparams`` with ``batch_size:
@@ -175,9 +188,13 @@ class Recipe:
 
             spec = MinibatchSpec.parse(self.minibatch)
             spec.check_fits(self.n_steps, int(n_envs))  # before the envs start, not at the first update
+            if self.rollout_switch is not None:  # and the shorter rollouts' fit, not at the switch
+                spec.check_fits(int(self.rollout_switch["n_steps"]), int(n_envs))
             kwargs["minibatch"] = spec.to_dict()
         if self.outcome_aux is not None:
             kwargs["outcome_aux"] = dict(self.outcome_aux)
+        if self.rollout_switch is not None:
+            kwargs["rollout_switch"] = dict(self.rollout_switch)
         return kwargs
 
     def algo_class(self) -> type:
@@ -255,6 +272,7 @@ class Recipe:
             "action_floor": self.action_floor,
             "prior_kl": self.prior_kl,
             "outcome_aux": dict(self.outcome_aux) if self.outcome_aux is not None else None,
+            "rollout_switch": dict(self.rollout_switch) if self.rollout_switch is not None else None,
         }
 
 
@@ -454,6 +472,16 @@ def load_recipe(name_or_path: str, env_id: str, observation_space: Any = None) -
             raise ValueError(f"{where}: outcome_aux trains an outcome head in the features extractor; it needs "
                              f"policy_kwargs.features_extractor_class tolman.agents.learners.networks:CompactCNN, "
                              f"got {extractor!r}")
+    rollout_switch = section.get("rollout_switch")
+    if rollout_switch is not None:
+        from tolman.agents.learners.rollout_switch import RolloutSwitch
+
+        n_steps = int(hyperparams.get("n_steps", _learner_defaults(algo)["n_steps"]))
+        rollout_switch = RolloutSwitch.parse(rollout_switch, f"{where}: rollout_switch",
+                                             base_n_steps=n_steps).to_dict()
+        if minibatch is None:
+            raise ValueError(f"{where}: rollout_switch replaces SequencePPO's rollout buffer; it needs minibatch "
+                             "(e.g. {sequences: chunks, length: 32, count: 4})")
     action_floor = section.get("action_floor")
     if action_floor is not None:
         from tolman.agents.learners.action_floor import floored_policy_class, parse_action_floor
@@ -484,6 +512,7 @@ def load_recipe(name_or_path: str, env_id: str, observation_space: Any = None) -
         action_floor=action_floor,
         prior_kl=prior_kl,
         outcome_aux=outcome_aux,
+        rollout_switch=rollout_switch,
         source=str(path),
         section=str(section_name),
     )

@@ -166,6 +166,8 @@ class _Run:
             self.manifest["num_timesteps"] = int(self.model.num_timesteps)
         if self.schedule_cb is not None:
             self.manifest["stage_switches"] = list(self.schedule_cb.stage_switches)
+        if getattr(self.model, "rollout_switch", None) is not None:  # SequencePPO under a recipe's rollout_switch
+            self.manifest["rollout_switched_at"] = self.model.rollout_switched_at
         if self.progress_cb is not None and getattr(self.progress_cb, "model", None) is not None:
             rate = self.progress_cb.steps_per_s
             if math.isfinite(rate):
@@ -384,7 +386,7 @@ def _callbacks(run: _Run, recipe: Recipe, point: ResumePoint, extra: Sequence[Ba
     return hooks
 
 
-def _learn(run: _Run, hooks: list[BaseCallback], rollout: int, resumed: bool,
+def _learn(run: _Run, hooks: list[BaseCallback], rollout: int, budget: int, resumed: bool,
            stop: dict[str, str | None]) -> TrainResult:
     """Train to the budget (or to a stop signal, at the next rollout boundary), then the final evaluation and
     checkpoint. ``stop`` is the session's stop request (:func:`stop_on_signals`), which may already be set by a
@@ -392,7 +394,7 @@ def _learn(run: _Run, hooks: list[BaseCallback], rollout: int, resumed: bool,
     cfg, model = run.cfg, run.model
     callback = CallbackList([StopAtRolloutBoundary(lambda: stop["signal"] is not None), *hooks])
     # learn(reset_num_timesteps=False) adds num_timesteps back: it runs whole rollouts while num_timesteps <
-    # steps, which ends at budget_timesteps(steps, rollout) because every resume starts on the grid.
+    # steps, which ends at `budget` (Recipe.budget_timesteps) because every resume starts on the grid.
     remaining = max(cfg.steps - model.num_timesteps, 0)
     if remaining > 0 and stop["signal"] is None:
         try:
@@ -408,7 +410,6 @@ def _learn(run: _Run, hooks: list[BaseCallback], rollout: int, resumed: bool,
         print(f"tolman: stopped by {stop['signal']} at step {model.num_timesteps}; checkpoint written, "
               f"continue with --resume", file=sys.stderr)
         return run.result("interrupted")
-    budget = budget_timesteps(cfg.steps, rollout)
     if model.num_timesteps != budget:  # only a run resumed from an off-grid checkpoint (written before the fix)
         print(f"tolman: warning: {run.run_dir} ends at step {model.num_timesteps}, not at {budget} (the first "
               f"rollout boundary >= {cfg.steps}): it was resumed from a checkpoint off the rollout grid",
@@ -552,7 +553,8 @@ def _run_session(
             model = _build_model(run, venv, recipe, point.ckpt, device)
             _attach_logger(model, run.run_dir, point.progress_rows())
             hooks = _callbacks(run, recipe, point, callbacks)
-            return _learn(run, hooks, rollout=recipe.n_steps * venv.num_envs, resumed=point.ckpt is not None,
+            return _learn(run, hooks, rollout=recipe.n_steps * venv.num_envs,
+                          budget=recipe.budget_timesteps(run.cfg.steps, venv.num_envs), resumed=point.ckpt is not None,
                           stop=stop)
     except BaseException as exc:
         # Anything that ends the run here (a bug, an env crash, a second Ctrl-C) leaves a manifest that says so;
