@@ -84,6 +84,17 @@ SMALL: dict[str, int] = {"obs_width": 24, "obs_height": 16}
 
 
 @pytest.fixture
+def one_torch_thread() -> Iterator[None]:
+    """torch on one intra-op thread for the test, restored after (learner tests compare runs bit for bit)."""
+    import torch  # here, not at the top: most tests never load torch
+
+    previous = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(previous)
+
+
+@pytest.fixture
 def make_env() -> Iterator[Callable[..., gym.Env]]:
     """``make_env(env_id, **kwargs)``: ``gym.make`` whose envs are closed at teardown."""
     envs: list[gym.Env] = []

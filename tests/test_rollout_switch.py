@@ -9,16 +9,14 @@ from __future__ import annotations
 
 import csv
 import json
-import os
-import signal
 from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
 import pytest
-import torch
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.vec_env import DummyVecEnv
+from stop_at import StopAt
 
 from tolman.agents.learners.rollout_switch import RolloutSwitch, budget_with_switch
 from tolman.agents.learners.sequence_ppo import SequencePPO
@@ -45,12 +43,7 @@ RECIPE = """
 """
 
 
-@pytest.fixture(autouse=True)
-def _one_thread():
-    previous = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(previous)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 class RolloutSizes(BaseCallback):
@@ -68,20 +61,6 @@ class RolloutSizes(BaseCallback):
         self.sizes.append(self.model.num_timesteps - self._start)
 
     def _on_step(self) -> bool:
-        return True
-
-
-class StopAt(BaseCallback):
-    """SIGTERM to this process once ``num_timesteps`` reaches ``step``: the trainer checkpoints and stops."""
-
-    def __init__(self, step: int) -> None:
-        super().__init__()
-        self.step, self.sent = step, False
-
-    def _on_step(self) -> bool:
-        if not self.sent and self.model.num_timesteps >= self.step:
-            self.sent = True
-            os.kill(os.getpid(), signal.SIGTERM)
         return True
 
 

@@ -20,7 +20,7 @@ import gymnasium as gym
 import psutil
 import pytest
 from conftest import FAKE_LSTM_RECIPE
-from stable_baselines3.common.callbacks import BaseCallback
+from stop_at import StopAt
 
 import tolman  # noqa: F401  (registers the Tolman/* ids)
 from tolman.agents.rundir.checkpoints import find_valid_checkpoint, list_checkpoints
@@ -104,20 +104,6 @@ def trainer(tmp_path: Path) -> Path:
     path = tmp_path / "trainer.py"
     path.write_text(TRAINER)
     return path
-
-
-class StopAt(BaseCallback):
-    """SIGTERM to this process once ``num_timesteps`` reaches ``step``: the trainer checkpoints and stops."""
-
-    def __init__(self, step: int) -> None:
-        super().__init__()
-        self.step, self.sent = step, False
-
-    def _on_step(self) -> bool:
-        if not self.sent and self.model.num_timesteps >= self.step:
-            self.sent = True
-            os.kill(os.getpid(), signal.SIGTERM)
-        return True
 
 
 def cli_args(out: Path, recipe: str, steps: int, *extra: str, vec_env: str = "dummy") -> list[str]:

@@ -39,12 +39,7 @@ _ROLLOUT = ("observations", "actions", "rewards", "returns", "episode_starts", "
             *_LSTM)
 
 
-@pytest.fixture(autouse=True)
-def _one_thread():
-    previous = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(previous)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 class _DictObs(gym.ObservationWrapper):

@@ -57,7 +57,7 @@ class RolloutSwitch:
 
     def landing_step(self, rollout: int) -> int:
         """The global step the switch lands at when rollouts before it are ``rollout`` env steps (all envs)."""
-        return -(-self.at // rollout) * rollout
+        return budget_timesteps(self.at, rollout)
 
 
 def budget_with_switch(steps: int, rollout: int, switch: RolloutSwitch | None, n_envs: int) -> int:

@@ -162,7 +162,7 @@ class Recipe:
     @property
     def n_steps(self) -> int:
         """Steps per env per rollout: the recipe's ``n_steps``, else the learner's own default."""
-        return int(self.hyperparams.get("n_steps", _learner_defaults(self.algo)["n_steps"]))
+        return _n_steps(self.algo, self.hyperparams)
 
     def budget_timesteps(self, steps: int, n_envs: int) -> int:
         """The ``num_timesteps`` a run of budget ``steps`` with ``n_envs`` envs ends at, resumed or not: the first
@@ -315,6 +315,11 @@ def _learner_params(algo: str) -> set[str]:
 def _learner_defaults(algo: str) -> dict[str, Any]:
     return {name: p.default for name, p in _learner_signature(algo).parameters.items()
             if p.default is not inspect.Parameter.empty}
+
+
+def _n_steps(algo: str, hyperparams: dict[str, Any]) -> int:
+    """A section's steps per env per rollout: its ``n_steps``, else the learner's own default."""
+    return int(hyperparams.get("n_steps", _learner_defaults(algo)["n_steps"]))
 
 
 def _require_ent_coef(hyperparams: dict[str, Any], algo: str, key: str, why: str, where: str) -> None:
@@ -476,9 +481,8 @@ def load_recipe(name_or_path: str, env_id: str, observation_space: Any = None) -
     if rollout_switch is not None:
         from tolman.agents.learners.rollout_switch import RolloutSwitch
 
-        n_steps = int(hyperparams.get("n_steps", _learner_defaults(algo)["n_steps"]))
         rollout_switch = RolloutSwitch.parse(rollout_switch, f"{where}: rollout_switch",
-                                             base_n_steps=n_steps).to_dict()
+                                             base_n_steps=_n_steps(algo, hyperparams)).to_dict()
         if minibatch is None:
             raise ValueError(f"{where}: rollout_switch replaces SequencePPO's rollout buffer; it needs minibatch "
                              "(e.g. {sequences: chunks, length: 32, count: 4})")
