@@ -104,7 +104,7 @@ class PolicyAttributeSeen(BaseCallback):
 
 
 def test_fresh_and_resumed_runs_carry_the_floor_and_the_manifest_records_it(tmp_path: Path) -> None:
-    from test_run_integrity import StopAt
+    from stop_at import StopAt
 
     recipe = tmp_path / "floor.yaml"
     recipe.write_text(FLOOR_RECIPE)

@@ -150,7 +150,7 @@ def test_a_resumed_old_protocol_run_keeps_its_lanes_and_tolman_evaluate_follows_
     """A run whose manifest predates protocol version 2 (4 lanes, no ``version``: every run before it) evaluates
     its resumed session on 4 lanes, so its eval.csv stays one protocol; ``tolman evaluate`` of its checkpoints
     reads the version off the run's manifest and gives the trainer's rows."""
-    from test_run_integrity import StopAt
+    from stop_at import StopAt
 
     recipe = tmp_path / "tiny.yaml"
     recipe.write_text(TINY_RECIPE)

@@ -98,7 +98,7 @@ def test_installing_needs_a_bonus_and_a_prior_of_the_right_length() -> None:
 
 
 def test_fresh_and_resumed_runs_carry_the_pull_and_the_manifest_records_it(tmp_path: Path) -> None:
-    from test_run_integrity import StopAt
+    from stop_at import StopAt
 
     recipe = tmp_path / "kl.yaml"
     recipe.write_text(KL_RECIPE)
