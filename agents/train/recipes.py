@@ -33,7 +33,9 @@ code; ``--recipe PATH.yaml`` takes any file of the same shape. A section holds
   horizon: 4}`` by default; it needs ``minibatch`` and the ``CompactCNN`` extractor, see
   :mod:`tolman.agents.learners.outcome_aux`), ``rollout_switch`` (optional: shorter rollouts from a step on,
   ``{at: 50000, n_steps: 32}``, where ``n_steps`` divides the section's; it needs ``minibatch``, see
-  :mod:`tolman.agents.learners.rollout_switch`).
+  :mod:`tolman.agents.learners.rollout_switch`), ``augment`` (optional: per-episode colour jitter of the training
+  frames, ``{channel_gain: 0.3, brightness: 0.1, p: 1.0}``, depth channels untouched, evaluations clean; see
+  :mod:`tolman.agents.learners.augment`).
 
 A section is looked up by the env's id, then by its spec's ``family`` (``maze``, ``room``; see
 :class:`tolman.spec.MazeSpec`), then, for an env without a tolman spec whose observation space is a flat ``Box``
@@ -66,7 +68,7 @@ _ALGOS = ("RecurrentPPO", "PPO")
 VECTOR_SECTION = "vector"
 _TOLMAN_KEYS = ("algo", "policy", "policy_kwargs", "env_kwargs", "eval", "rnd", "n_envs", "normalize", "minibatch",
                 "threads", "vec_env", "action_prior", "entropy_floor",
-                "action_floor", "prior_kl", "outcome_aux", "rollout_switch")
+                "action_floor", "prior_kl", "outcome_aux", "rollout_switch", "augment")
 #: ``batch_size`` value meaning "the whole rollout" (n_steps x n_envs).
 ROLLOUT_BATCH = "rollout"
 _NORMALIZE_KEYS = {"norm_obs": False, "norm_reward": True, "clip_reward": 10.0}
@@ -127,6 +129,8 @@ class Recipe:
         :mod:`tolman.agents.learners.outcome_aux`.
     :ivar rollout_switch: ``{at, n_steps}``: rollouts of ``n_steps`` from the first rollout boundary at or after
         ``at`` on, validated, or None for none; see :mod:`tolman.agents.learners.rollout_switch`.
+    :ivar augment: per-episode colour jitter of the training frames ``{channel_gain, brightness, p}``, validated,
+        or None for none; see :mod:`tolman.agents.learners.augment`.
     :ivar source: the YAML file the section came from.
     :ivar section: the section's key in that file (the env id, its family, or ``"*"``).
     """
@@ -151,6 +155,7 @@ class Recipe:
     prior_kl: float | None = None
     outcome_aux: dict[str, Any] | None = None
     rollout_switch: dict[str, int] | None = None
+    augment: dict[str, float] | None = None
     source: str = ""
     section: str = ""
 
@@ -273,6 +278,7 @@ class Recipe:
             "prior_kl": self.prior_kl,
             "outcome_aux": dict(self.outcome_aux) if self.outcome_aux is not None else None,
             "rollout_switch": dict(self.rollout_switch) if self.rollout_switch is not None else None,
+            "augment": dict(self.augment) if self.augment is not None else None,
         }
 
 
@@ -486,6 +492,11 @@ def load_recipe(name_or_path: str, env_id: str, observation_space: Any = None) -
         if minibatch is None:
             raise ValueError(f"{where}: rollout_switch replaces SequencePPO's rollout buffer; it needs minibatch "
                              "(e.g. {sequences: chunks, length: 32, count: 4})")
+    augment = section.get("augment")
+    if augment is not None:
+        from tolman.agents.learners.augment import Augment
+
+        augment = Augment.parse(augment, f"{where}: augment").to_dict()
     action_floor = section.get("action_floor")
     if action_floor is not None:
         from tolman.agents.learners.action_floor import floored_policy_class, parse_action_floor
@@ -517,6 +528,7 @@ def load_recipe(name_or_path: str, env_id: str, observation_space: Any = None) -
         prior_kl=prior_kl,
         outcome_aux=outcome_aux,
         rollout_switch=rollout_switch,
+        augment=augment,
         source=str(path),
         section=str(section_name),
     )

@@ -57,6 +57,7 @@ from stable_baselines3.common.vec_env import VecEnv, VecNormalize
 
 from tolman.agents.learners.action_floor import check_action_floor
 from tolman.agents.learners.action_prior import apply_action_prior, check_action_prior
+from tolman.agents.learners.augment import Augment, ColourJitter
 from tolman.agents.learners.entropy_floor import check_entropy_floor, install_entropy_floor
 from tolman.agents.learners.prior_kl import check_prior_kl, install_prior_kl
 from tolman.agents.learners.rnd import RNDCallback, RNDRewardWrapper
@@ -281,7 +282,8 @@ def _begin_session(
 def build_vec_env_stack(
     run: _Run, env_id: str, env_kwargs: dict[str, Any], recipe: Recipe, point: ResumePoint,
 ) -> VecEnv:
-    """The training VecEnv, innermost first: the envs (each in an UnshapedMonitor) → RND bonus → VecNormalize.
+    """The training VecEnv, innermost first: the envs (each in an UnshapedMonitor) → RND bonus → colour jitter →
+    VecNormalize.
 
     This is the place to add a wrapper. The envs are built in the mode the schedule is in at the resume step
     (RewardScheduleCallback's first-episode contract); wrapper state (RND, VecNormalize statistics) is restored
@@ -300,6 +302,8 @@ def build_vec_env_stack(
             if ckpt is not None and ckpt.rnd_state is not None:
                 run.rnd.load_state_dict(ckpt.rnd_state)
             venv = run.rnd
+        if recipe.augment is not None:  # above RND, whose novelty bonus is computed on the clean frames
+            venv = ColourJitter(venv, Augment.parse(recipe.augment), seed=cfg.seed, start=point.start)
         if recipe.normalize is not None:
             # Below the model, above RND and the Monitors: the learner sees normalised rewards, the logs do not.
             if ckpt is not None and ckpt.vecnormalize is not None:
