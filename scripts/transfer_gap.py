@@ -52,7 +52,7 @@ def main(argv: list[str] | None = None) -> int:
         if train is None or held_out is None:
             continue
         schedule = run.manifest.get("schedule")
-        gaps[str(schedule.get("name") if isinstance(schedule, dict) else schedule)].append((train, held_out))
+        gaps[str(schedule.get("spec") if isinstance(schedule, dict) else schedule)].append((train, held_out))
         print(f"| {run_dir.name} | {train:.3f} | {held_out:.3f} | {held_out - train:+.3f} |")
     for schedule, pairs in sorted(gaps.items()):
         n = len(pairs)
