@@ -91,7 +91,12 @@ room: &room
   # results/bench_train_room_n64.csv).
   n_steps: 64
   minibatch: *chunks
-  n_epochs: 4
+  # Eight epochs per rollout (candidate K-room-auxr-e8, results/tuning-maze/README.md, "K-room-auxr-e8 at ten
+  # seeds"): the gradient steps per env step of 32-step rollouts, which lifted Only Dense but collapsed an Only
+  # Sparse seed, on 64-step rollouts' 4-chunk minibatches; the replayed outcome task, one step per epoch, gets eight
+  # too. Ten seeds per schedule at 150k: held-out IQM 0.733 (Only Dense) and 0.675 (Only Sparse) against
+  # four epochs' 0.512 and 0.617, no collapse. Cost: about 1.4x the trial time (13 min against 9 on one core).
+  n_epochs: 8
   learning_rate: 5.0e-4
   gamma: 0.99
   gae_lambda: 0.95

@@ -14,7 +14,7 @@
 # cap (an episode cut there counts as a failure at the 20,000-step limit). The FourObjects section (12 x 25 min / 2)
 # adds about 2.5 h; it came after the committed laptop grid and has not run as part of it yet.
 description: "RoomSeen (eval RoomUnseen) x 9 schedules x 5 seeds at 150k; CrossMaze goal 2 held out x 6 schedules x 5 seeds at 250k; FourObjects Level 1 x 4 schedules x 3 seeds at 300k"
-wall_time: "about 10.6 hours on 2 CPU cores, from measured per-trial wall times (8.7 min per room trial, 19.2 min per cross-maze trial on average, 25 min per FourObjects trial, one per core; results/README.md, results/fourobjects)"
+wall_time: "about 12 hours on 2 CPU cores, from measured per-trial wall times (13 min per room trial on the eight-epoch room section, results/tuning-maze; 19.2 min per cross-maze trial on average; 25 min per FourObjects trial measured on the four-epoch section, more on eight; one per core)"
 recipe: default
 cpus_per_trial: 1
 probes: [sharpness]                      # SAM sharpness of the final checkpoint, about 20 s per trial
