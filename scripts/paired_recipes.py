@@ -3,8 +3,8 @@
 A tuning candidate changes the recipe, not the schedule, so ``tolman leaderboard --paired-csv`` (which pairs
 schedules within one recipe) does not apply. Here a pair is a complete run of each recipe with the same schedule
 and seed; the difference is candidate − baseline in a final evaluation metric (``success_rate`` by default), with
-a 95 % percentile bootstrap over seeds (20,000 draws, seeded) and the two-sided exact sign-flip test
-(``scipy.stats.permutation_test``).
+a 95 % percentile bootstrap over seeds (20,000 draws, seeded) and the two-sided sign-flip test: the leaderboard's
+own paired statistics (:func:`tolman.agents.leaderboard.paired.paired_bootstrap`, :func:`~.sign_flip_p`).
 
     python scripts/paired_recipes.py --candidate results/tuning-maze/runs-K-room-auxr-sw50k \
         results/tuning-maze/runs-K-room-auxr-sw50k-more --baseline results/tuning-maze/runs-K-room-auxr-n64 \
@@ -22,8 +22,8 @@ from collections import defaultdict
 from pathlib import Path
 
 import numpy as np
-from scipy.stats import permutation_test
 
+from tolman.agents.leaderboard.paired import paired_bootstrap, sign_flip_p
 from tolman.agents.rundir.results import find_run_dirs, read_run
 
 DRAWS = 20_000
@@ -46,13 +46,6 @@ def final_by_pair(paths: list[str], metric: str) -> dict[tuple[str, int], float]
             raise ValueError(f"two complete runs of schedule {key[0]}, seed {key[1]} under {', '.join(paths)}")
         out[key] = value
     return out
-
-
-def bootstrap_ci(diffs: np.ndarray, seed: int = 0) -> tuple[float, float]:
-    """95 % percentile interval of the mean of ``diffs`` over seed resamples."""
-    rng = np.random.default_rng([seed, len(diffs)])
-    means = diffs[rng.integers(0, len(diffs), (DRAWS, len(diffs)))].mean(axis=1)
-    return float(np.quantile(means, 0.025)), float(np.quantile(means, 0.975))
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -81,9 +74,8 @@ def main(argv: list[str] | None = None) -> int:
             print(f"| {schedule} | {seed} | {base:.3f} | {cand:.3f} | {cand - base:+.3f} |")
     for schedule, rows in pairs.items():
         diffs = np.array([cand - base for _, base, cand in rows])
-        low, high = bootstrap_ci(diffs)
-        p = (permutation_test((diffs,), np.mean, permutation_type="samples", n_resamples=np.inf).pvalue
-             if len(diffs) > 1 else float("nan"))
+        low, high, _, _ = paired_bootstrap(diffs, (diffs > 0).astype(float), DRAWS, seed=0)
+        p = sign_flip_p(diffs)
         print(f"{schedule}: {len(diffs)} pairs, {int((diffs > 0).sum())} up, {int((diffs < 0).sum())} down, "
               f"mean difference {diffs.mean():+.3f} [{low:+.3f}, {high:+.3f}], sign-flip p {p:.3f}")
     return 0

@@ -32,8 +32,8 @@ import numpy as np
 
 from tolman.agents.leaderboard.stats import DEFAULT_REPS, poi_estimates
 
-__all__ = ["PAIRED_COLUMNS", "Contrast", "add_holm", "holm", "paired_rows", "parse_contrasts", "resolve_contrasts",
-           "sig"]
+__all__ = ["PAIRED_COLUMNS", "Contrast", "add_holm", "holm", "paired_bootstrap", "paired_rows", "parse_contrasts",
+           "resolve_contrasts", "sig", "sign_flip_p"]
 
 PAIRED_COLUMNS = ("env", "kwargs", "split", "recipe", "steps", "metric", "method", "baseline", "primary", "n_pairs",
                   "seeds", "diff", "diff_ci_low", "diff_ci_high", "paired_poi", "paired_poi_ci_low",
@@ -126,7 +126,9 @@ def _pairs(method_rows: Sequence[Mapping[str, Any]], baseline_rows: Sequence[Map
     return [(s, a[s], b[s]) for s in common]
 
 
-def _sign_flip_p(diffs: np.ndarray, seed: int) -> float:
+def sign_flip_p(diffs: np.ndarray, seed: int = 0) -> float:
+    """The two-sided sign-flip permutation p-value of the mean of paired ``diffs``: exact up to 16 pairs, else 9,999
+    draws seeded by ``(seed, n)``; 1.0 for one pair or all-zero differences."""
     from scipy import stats
 
     if not np.any(diffs != 0):
@@ -142,7 +144,9 @@ def _sign_flip_p(diffs: np.ndarray, seed: int) -> float:
     return float(result.pvalue)
 
 
-def _paired_bootstrap(diffs: np.ndarray, wins: np.ndarray, reps: int, seed: int) -> tuple[float, float, float, float]:
+def paired_bootstrap(diffs: np.ndarray, wins: np.ndarray, reps: int, seed: int) -> tuple[float, float, float, float]:
+    """95 % percentile intervals of the mean of ``diffs`` and of ``wins`` over ``reps`` resamples of the pairs, from
+    a Generator seeded by ``(seed, n)``: ``(diff_low, diff_high, wins_low, wins_high)``."""
     rng = np.random.default_rng([seed, len(diffs)])
     idx = rng.integers(0, len(diffs), size=(reps, len(diffs)))
     alpha = (1 - _CONFIDENCE) / 2
@@ -190,7 +194,7 @@ def paired_rows(runs: Iterable[Mapping[str, Any]], contrasts: Sequence[tuple[str
                 b = np.array([p[2] for p in pairs])
                 diffs = a - b
                 wins = (direction * diffs > 0) + 0.5 * (diffs == 0)
-                d_low, d_high, w_low, w_high = _paired_bootstrap(diffs, wins.astype(float), reps, seed)
+                d_low, d_high, w_low, w_high = paired_bootstrap(diffs, wins.astype(float), reps, seed)
                 steps = {str(r["steps"]) for s in (contrast.method, contrast.baseline) for r in by_schedule[s]}
                 wanted.append({"env": env, "kwargs": kwargs, "split": split, "recipe": recipe,
                                "steps": steps.pop() if len(steps) == 1 else "mixed", "metric": metric,
@@ -200,7 +204,7 @@ def paired_rows(runs: Iterable[Mapping[str, Any]], contrasts: Sequence[tuple[str
                                "diff_ci_low": round(d_low, 6), "diff_ci_high": round(d_high, 6),
                                "paired_poi": round(float(wins.mean()), 6), "paired_poi_ci_low": round(w_low, 6),
                                "paired_poi_ci_high": round(w_high, 6),
-                               "p_value": sig(_sign_flip_p(diffs, seed))})
+                               "p_value": sig(sign_flip_p(diffs, seed))})
                 unpaired.append((list(direction * a), list(direction * b)))
     for row, est in zip(wanted, poi_estimates(unpaired, reps=reps, seed=seed + 1), strict=True):
         row.update(unpaired_poi=round(est.value, 6), unpaired_poi_ci_low=round(est.low, 6),

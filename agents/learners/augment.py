@@ -26,10 +26,10 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from gymnasium import spaces
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvStepReturn
 
+from tolman.agents.learners.frames import image_space
 from tolman.validation import is_finite_number
 
 __all__ = ["Augment", "ColourJitter"]
@@ -78,20 +78,6 @@ class Augment:
         return {"channel_gain": self.channel_gain, "brightness": self.brightness, "p": self.p}
 
 
-def _frame_key(space: spaces.Space) -> str | None:
-    """The Dict key of the frame (``None``: the observation is the frame).
-
-    :raises ValueError: no ``H x W x C`` uint8 frame in ``space``.
-    """
-    key, frame = None, space
-    if isinstance(space, spaces.Dict):
-        key = next((k for k, s in space.spaces.items() if isinstance(s, spaces.Box) and len(s.shape) == 3), None)
-        frame = space.spaces[key] if key is not None else None
-    if not isinstance(frame, spaces.Box) or len(frame.shape) != 3 or frame.dtype != np.uint8:
-        raise ValueError(f"augment needs an H x W x C uint8 frame in the observation, got {space}")
-    return key
-
-
 class ColourJitter(VecEnvWrapper):
     """Jitter the colours of every training frame, one draw per episode and env (see the module docstring).
 
@@ -105,8 +91,9 @@ class ColourJitter(VecEnvWrapper):
     def __init__(self, venv: VecEnv, augment: Augment, *, seed: int, start: int = 0) -> None:
         super().__init__(venv)
         self.augment = augment
-        self._key = _frame_key(venv.observation_space)
-        frame = venv.observation_space[self._key] if self._key is not None else venv.observation_space
+        frame, self._key = image_space(venv.observation_space, who="augment")
+        if len(frame.shape) != 3 or frame.dtype != np.uint8:
+            raise ValueError(f"augment needs an H x W x C uint8 frame in the observation, got {venv.observation_space}")
         self._channels = min(COLOUR_CHANNELS, int(frame.shape[-1]))
         self._rng = np.random.default_rng([int(seed), int(start), 0xC010])
         self._gain = np.ones((self.num_envs, self._channels), dtype=np.float32)

@@ -31,26 +31,15 @@ from typing import Any
 
 import numpy as np
 import torch
-from gymnasium import spaces
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.running_mean_std import RunningMeanStd
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvStepReturn
 from torch import nn
 
+from tolman.agents.learners.frames import image_space
+
 __all__ = ["RNDCallback", "RNDRewardWrapper"]
-
-
-def _image_space(space: spaces.Space, key: str | None) -> tuple[spaces.Box, str | None]:
-    if isinstance(space, spaces.Dict):
-        key = key or next((k for k, s in space.spaces.items() if isinstance(s, spaces.Box) and len(s.shape) == 3),
-                          None)
-        if key is None:
-            raise ValueError(f"RND needs an image in the observation, got {space}")
-        return space.spaces[key], key
-    if not isinstance(space, spaces.Box):
-        raise ValueError(f"RND needs a Box or Dict observation, got {space}")
-    return space, None
 
 
 def _embedding_net(shape: tuple[int, ...], features_dim: int) -> nn.Module:
@@ -108,7 +97,7 @@ class RNDRewardWrapper(VecEnvWrapper):
             raise ValueError(f"RND coef must be >= 0, got {coef!r}")
         if not 0 < update_proportion <= 1:
             raise ValueError(f"RND update_proportion must be in (0, 1], got {update_proportion!r}")
-        space, self.obs_key = _image_space(venv.observation_space, obs_key)
+        space, self.obs_key = image_space(venv.observation_space, obs_key, who="RND")
         self.shape = tuple(space.shape)
         self.coef = float(coef)
         self.gamma = float(gamma)
