@@ -95,7 +95,8 @@ room: &room
   # seeds"): the gradient steps per env step of 32-step rollouts, which lifted Only Dense but collapsed an Only
   # Sparse seed, on 64-step rollouts' 4-chunk minibatches; the replayed outcome task, one step per epoch, gets eight
   # too. Ten seeds per schedule at 150k: held-out IQM 0.733 (Only Dense) and 0.675 (Only Sparse) against
-  # four epochs' 0.512 and 0.617, no collapse. Cost: about 1.4x the trial time (13 min against 9 on one core).
+  # four epochs' 0.512 and 0.617, no collapse. Cost: 13 min per trial against 9 on one core in the sweeps; idle, end
+  # to end 350.9 against 552.4 steps/s (0.64x; results/bench_train_room_e8.csv).
   n_epochs: 8
   learning_rate: 5.0e-4
   gamma: 0.99
