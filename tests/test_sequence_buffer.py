@@ -425,9 +425,11 @@ def test_paper_recipe_stays_stock_and_default_deals_chunks() -> None:
         default = load_recipe("default", env_id)  # the re-tuned default (docs/training.md, "Re-tuning the default")
         assert default.algo_class() is SequencePPO and "batch_size" not in default.learner_kwargs(8)
         assert default.learner_kwargs(8)["minibatch"] == {"sequences": "chunks", "length": 32, "count": 4}
-        assert default.hyperparams["n_epochs"] == 4
+    maze = load_recipe("default", "Tolman/CrossMaze-v0").hyperparams
+    assert maze["n_epochs"] == 4
     room = load_recipe("default", "Tolman/RoomSeen-v0").hyperparams
-    assert (room["learning_rate"], room["ent_coef"]) == (5e-4, 0.03)
+    # eight epochs per room rollout: K-room-auxr-e8 (results/tuning-maze/README.md)
+    assert (room["learning_rate"], room["ent_coef"], room["n_epochs"]) == (5e-4, 0.03, 8)
 
 
 @pytest.mark.parametrize(("extra", "match"), [
