@@ -168,9 +168,12 @@ def test_builtin_presets_expand_to_the_documented_grids() -> None:
     assert {(t.env_id, t.env_kwargs.get("held_out_goal"), t.steps) for t in trials} == {
         ("Tolman/CrossMaze-v0", 0, 10_000_000), ("Tolman/CrossMaze-v0", 1, 10_000_000),
         ("Tolman/CrossMaze-v0", 2, 10_000_000), ("Tolman/Playroom-v0", None, 10_000_000),
-        ("Tolman/RoomSeen-v0", None, 1_000_000)}
+        ("Tolman/RoomSeen-v0", None, 1_000_000), *((f"Tolman/FourObjects-Level{k}-v0", None, 5_000_000)
+                                                   for k in (1, 2, 3))}
     assert {t.recipe for t in trials} == {"paper"} and paper.cpus_per_trial == 8
-    assert len(trials) == 5 * len(BUILTIN_SCHEDULES) * 6
+    four = [t for t in trials if t.env_id.startswith("Tolman/FourObjects")]
+    assert {t.schedule for t in four} == {"dense", "s2d-c1", "s2d-c2", "s2d-c3"}  # the appendix's rows
+    assert len(trials) == 5 * len(BUILTIN_SCHEDULES) * 6 + 3 * 4 * 6
 
 
 def test_the_decisive_preset_is_the_registered_design() -> None:
