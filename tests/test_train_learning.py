@@ -9,7 +9,8 @@ With the room section's action prior and prior_kl (issue 23), measured 2026-12-1
 1,024 0.140, random 0.060; 20 min 44 s wall beside two training runs. With its replayed outcome task as well
 (b2c9032), measured 2026-12-18: 0.420, 0.115, 0.060; 23 min 42 s wall beside two training runs. With its 64-step
 rollouts as well (K-room-auxr-n64), measured 2026-12-18: after 150,016 steps 0.515, after 512 0.105, random 0.060;
-26 min 03 s wall beside two or three training runs.
+26 min 03 s wall beside two or three training runs. With eight epochs per room rollout (K-room-auxr-e8), passed
+2026-12-25 in 20 min 20 s wall beside one training run (run with -q, so its figures were not printed).
 
 BUDGET: 150k steps, seed 0. Measured 2026-12-16 with the re-tuned default (shuffled 32-step chunks, 4 minibatches,
 4 epochs; rooms lr 5e-4, entropy 0.03): trained 0.440 vs random 0.060 of 200 episodes, 17 min 23 s wall with two
