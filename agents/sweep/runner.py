@@ -349,7 +349,9 @@ class SweepRun:
         self.not_before[trial.name] = now + _BUSY_BACKOFF_S
         if trial.name not in self.announced:
             self.announced.add(trial.name)
-            self.say(f"waiting {trial.name}: held by PID {pid or '?'} (another sweep or tolman train)")
+            # Say that the others run meanwhile: "waiting" alone read as if this sweep's core sat idle.
+            self.say(f"waiting {trial.name}: held by PID {pid or '?'} (another sweep or tolman train); "
+                     "running the other trials meanwhile, then this one if it is not finished by then")
 
     def _collect(self) -> None:
         for outcome in self.executor.wait(timeout=1.0 if self.executor.running() else 0.0):
