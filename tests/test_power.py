@@ -112,6 +112,60 @@ def test_censored_baseline_run_stays_censored() -> None:
     assert e[0] and e[2] and t[0] == 1024.0 and t[2] == 3072.0
 
 
+def test_shared_until_scales_only_the_time_after_the_switch() -> None:
+    times = np.array([20_000.0, 50_000.0, 90_000.0, 250_000.0])
+    events = np.array([True, True, True, False])
+    budgets = np.array([250_000.0, 250_000.0, 250_000.0, 250_000.0])
+    t, e = scale_times(times, events, budgets, 0.5, 10_000, shared_until=50_000)
+    # learned by the switch: the baseline's own run; 90k -> 50k + 0.5 * 40k = 70k; the censored run stays censored
+    assert t.tolist() == [20_000.0, 50_000.0, 70_000.0, 250_000.0] and e.tolist() == [True, True, True, False]
+    t, e = scale_times(np.array([50_176.0, 60_000.0]), np.array([True, True]), np.array([2e5, 2e5]), 0.5, 10_240,
+                       shared_until=50_176)
+    assert t.tolist() == [50_176.0, 61_440.0]  # an off-grid time at T is kept; 55,088 is rounded up to 61,440
+    t, e = scale_times(times, events, budgets, 3.0, 0, shared_until=50_000)
+    assert t.tolist() == [20_000.0, 50_000.0, 170_000.0, 250_000.0]  # a slow-down after T
+    t, e = scale_times(times, events, budgets, 0.5, 0, shared_until=0)
+    assert t.tolist() == [10_000.0, 25_000.0, 45_000.0, 250_000.0]  # T = 0: the whole time is scaled
+
+
+def test_direction_when_the_method_arm_has_all_learned_by_the_baselines_first_event() -> None:
+    # Method: every run learned at 60k; baseline: one run at 60k, the rest at 100k-200k. Up to 60k (the method's
+    # last time) the two curves have the same area; the method is faster only because its curve is 0 after 60k.
+    method = (np.array([60_000.0, 60_000.0, 60_000.0]), np.array([True, True, True]))
+    base = (np.array([60_000.0, 100_000.0, 200_000.0]), np.array([True, True, True]))
+    counts = np.array([[1, 1, 1]])
+    _, faster, _ = logrank_pvalues(counts, counts, method, base)
+    assert faster.tolist() == [True]
+    _, faster, _ = logrank_pvalues(counts, counts, base, method)
+    assert faster.tolist() == [False]
+    # A censored last run leaves the curve unknown past it: the comparison stops there (a tie on the area).
+    censored = (np.array([60_000.0, 60_000.0, 60_000.0]), np.array([True, True, False]))
+    _, faster, _ = logrank_pvalues(counts, counts, censored, (np.array([60_000.0, 60_000.0, 200_000.0]),
+                                                             np.array([True, True, True])))
+    assert faster.tolist() == [False]
+
+
+def test_shared_until_pairs_the_arms() -> None:
+    base = _baseline(VARIED)  # 8k-95k
+    # Every run learns before T: each seed's method run is its baseline run, so no simulation can tell them apart.
+    rows, _ = power_table(base, [10], [0.25], sims=300, seed=0, shared_until=100_000)
+    assert rows[0]["power"] == 0 and rows[0]["shared_until"] == 100_000
+    # T = 0 shares nothing but the draws: a large speed-up is still found (paired draws, scaled whole times).
+    rows, _ = power_table(base, [10], [0.25], sims=300, seed=0, shared_until=0)
+    assert rows[0]["power"] >= 0.9
+    # Half the runs learn before T: the same speed-up after T is found less often than with independent arms.
+    shared, _ = power_table(base, [8], [0.5], sims=600, seed=0, shared_until=50_000)
+    free, _ = power_table(base, [8], [0.5], sims=600, seed=0)
+    assert shared[0]["power"] < free[0]["power"] - 0.2, (shared[0]["power"], free[0]["power"])
+    # A larger speed-up after T is not found less often (every method run that learns after T then learns at once).
+    powers = [power_table(base, [8], [e], sims=600, seed=0, shared_until=50_000)[0][0]["power"]
+              for e in (0.5, 0.25, 0.1)]
+    assert powers[0] <= powers[1] <= powers[2], powers
+    assert free[0]["shared_until"] == ""
+    with pytest.raises(ValueError, match="--shared-until"):
+        power_table(base, [8], [0.5], sims=10, shared_until=-1)
+
+
 def test_infer_eval_every() -> None:
     assert infer_eval_every(np.array([25600.0, 75776.0, 100352.0, 250880.0]),
                             np.array([True, True, True, False])) == 1024  # the censored time is not an evaluation
@@ -187,6 +241,10 @@ def test_cli_writes_csv_and_plot_and_reproduces(tmp_path: Path, capsys: pytest.C
     assert (tmp_path / "a.csv").read_bytes() == (tmp_path / "b.csv").read_bytes()
     assert main(["power", *argv, "-o", str(tmp_path / "c.csv"), "--seed", "1"]) == 0
     assert (tmp_path / "c.csv").read_bytes() != (tmp_path / "a.csv").read_bytes()
+    assert main(["power", *argv, "-o", str(tmp_path / "d.csv"), "--shared-until", "20000"]) == 0
+    assert "shared trajectories: a seed's method run is its baseline run up to 20000 steps" in capsys.readouterr().out
+    with (tmp_path / "d.csv").open() as handle:
+        assert {r["shared_until"] for r in csv.DictReader(handle)} == {"20000"}
     assert not [p.name for p in tmp_path.iterdir() if p.name.endswith(".tmp")]  # atomic writes leave no temp file
 
 
@@ -200,6 +258,8 @@ def test_cli_writes_csv_and_plot_and_reproduces(tmp_path: Path, capsys: pytest.C
     (["--sims", "0"], "ok", "--sims"),
     (["--holm-m", "0"], "ok", "--holm-m"),
     (["--eval-every", "-5"], "ok", "--eval-every"),
+    (["--shared-until", "-5"], "ok", "--shared-until"),
+    (["--shared-until", "nan"], "ok", "--shared-until"),
     ([], "two", "--schedule"),
     (["--schedule", "s2d-c2"], "two", "--schedule"),
     ([], "envs", "--env"),

@@ -15,10 +15,17 @@ log-rank test need to detect a given speed-up, and what is the smallest speed-up
   the scaled time passes it (a slow-down, ``effect > 1``). A run censored in the baseline stays censored, at the
   same time, in the method arm: its true time is unknown, so no speed-up is credited to it. This is conservative:
   a real speed-up would turn some of those runs into events and the test would see more of a difference.
+* **Shared trajectories** (``--shared-until T``). An S2D run is its seed's Only Sparse run until its switch at
+  ``T``: same initialisation, same episodes, same updates. Compared with Only Sparse, the two arms are then one set
+  of seeds (the method arm's draws are the baseline arm's), and only what happens after ``T`` can differ: an event
+  time ``t <= T`` is the baseline's own, a later one becomes ``T + effect * (t - T)`` (rounded up and censored as
+  above). A run that learns before the switch is the same run in both arms, so such a design has less power than
+  independent arms of the same times; without ``--shared-until`` the arms are independent.
 * **Detection.** ``scipy.stats.logrank``'s two-sided p-value below ``alpha / holm_m`` (``holm_m`` primary tests
   in the family: Holm's first step is Bonferroni's, so a contrast passing it passes Holm's procedure whatever the
   other tests give; conservative for the family) *and* the method arm learned faster: its restricted mean time not
-  yet learned (the area under its Kaplan–Meier curve up to the shorter follow-up of the two arms) is lower than the
+  yet learned (the area under its Kaplan–Meier curve up to the shorter follow-up of the two arms; an arm whose
+  last runs all learned is followed for ever, its curve being 0 from then on) is lower than the
   baseline's. A significant difference the wrong way round is not a detection, nor is a simulation in which neither
   arm has an event (nothing to test).
 * **Power** is the fraction of ``sims`` simulations that detect, with its Clopper–Pearson 95 % interval
@@ -29,7 +36,8 @@ log-rank test need to detect a given speed-up, and what is the smallest speed-up
 planned experiment will use (same env, recipe, budget and evaluation schedule); the method changes time-to-learn
 by a constant factor on every run that learns (an accelerated-failure-time effect), and does not make runs learn
 that the baseline never does; runs are independent (two arms of the planned experiment are not paired by seed,
-which a paired design could only improve on).
+which a paired design could only improve on), except with ``--shared-until``, where each seed's two runs are one
+run up to ``T``.
 
 **Speed.** ``sims x len(seeds) x len(effects)`` log-rank tests are run. ``scipy.stats.logrank`` costs about 2 ms a
 call, so the simulation computes the same statistic vectorised over simulations (counts of each measured run per
@@ -56,7 +64,7 @@ __all__ = ["POWER_COLUMNS", "Baseline", "PowerResult", "add_power_parser", "draw
            "run_power", "scale_times", "simulate_power", "smallest_effects"]
 
 POWER_COLUMNS = ("schedule", "env", "n_seeds", "effect", "power", "power_ci_low", "power_ci_high", "sims", "alpha",
-                 "holm_m", "alpha_per_test", "eval_every", "baseline_runs", "baseline_events")
+                 "holm_m", "alpha_per_test", "eval_every", "baseline_runs", "baseline_events", "shared_until")
 _REQUIRED = ("env", "schedule", "steps", "time", "event")
 #: Simulations per vectorised block: bounds memory (a few ``(block, distinct times)`` float arrays) and paces the
 #: progress bar. It does not change the results: every draw is made before the blocks are cut.
@@ -280,9 +288,11 @@ def infer_eval_every(times: np.ndarray, events: np.ndarray) -> int:
 
 
 def scale_times(times: np.ndarray, events: np.ndarray, budgets: np.ndarray, effect: float,
-                eval_every: float) -> tuple[np.ndarray, np.ndarray]:
+                eval_every: float, shared_until: float | None = None) -> tuple[np.ndarray, np.ndarray]:
     """The method arm's version of measured runs: event times times ``effect``, rounded up to the grid, censored at
-    the run's budget when later; censored runs unchanged.
+    the run's budget when later; censored runs unchanged. With ``shared_until`` ``T``, only the time after ``T`` is
+    scaled: an event at ``t <= T`` is kept as measured (the method run is the baseline run up to ``T``), a later one
+    becomes ``T + effect * (t - T)``.
 
     Args:
         times: time-to-learn per run.
@@ -290,6 +300,7 @@ def scale_times(times: np.ndarray, events: np.ndarray, budgets: np.ndarray, effe
         budgets: per run, the step it was followed to (the latest a scaled time can be seen as an event).
         effect: the acceleration factor (> 0).
         eval_every: the evaluation grid; 0 for no rounding.
+        shared_until: the step up to which the method run is the baseline run (None: no shared prefix).
 
     Returns:
         ``(times, events)`` of the method arm, new arrays.
@@ -297,7 +308,10 @@ def scale_times(times: np.ndarray, events: np.ndarray, budgets: np.ndarray, effe
     times = np.asarray(times, dtype=float)
     events = np.asarray(events, dtype=bool)
     budgets = np.asarray(budgets, dtype=float)
-    scaled = times * effect
+    if shared_until is None:
+        scaled = times * effect
+    else:
+        scaled = np.where(times > shared_until, shared_until + (times - shared_until) * effect, times)
     if eval_every:
         # Rounded up: a run that learns between two evaluations is first seen learned at the next one. The
         # 1e-9-of-a-grid-step slack keeps float error (3000 * 1.1 = 3300.0000000000005) from adding a step.
@@ -306,6 +320,10 @@ def scale_times(times: np.ndarray, events: np.ndarray, budgets: np.ndarray, effe
     # A censored run keeps its own time and stays censored: when it would have learned is unknown (conservative).
     out_times = np.where(events, np.where(late, budgets, scaled), times)
     out_events = events & ~late
+    if shared_until is not None:
+        # Learned by T: the very run the baseline arm has, not re-rounded (an off-grid measured time stays put).
+        kept = events & (times <= shared_until)
+        out_times, out_events = np.where(kept, times, out_times), np.where(kept, True, out_events)
     return out_times, out_events
 
 
@@ -333,6 +351,25 @@ class _Pool:
 def _pools(grid: np.ndarray, *arms: tuple[np.ndarray, np.ndarray]) -> list[_Pool]:
     return [_Pool(t, ((t[:, None] == grid[None, :]) & e[:, None]).astype(float),
                   (t[:, None] >= grid[None, :]).astype(float)) for t, e in arms]
+
+
+def _follow_up(x_counts: np.ndarray, x_pool: _Pool, *, y_counts: np.ndarray, y_pool: _Pool) -> np.ndarray:
+    """Per experiment, the time up to which both samples' Kaplan–Meier curves are known: the shorter follow-up.
+
+    A sample's curve is known up to its latest time; past it too where every run still at risk then learned (the
+    curve reaches 0 and stays there). Without that, a method arm whose runs all learned by ``t`` and a baseline
+    that had learned no more before ``t`` would tie on the area up to ``t``, however much later the baseline learns.
+    """
+    def ends(counts: np.ndarray, pool: _Pool, events: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        last = np.where(counts > 0, pool.times, -np.inf).max(axis=1)
+        censored_last = ((counts > 0) & (pool.times[None, :] == last[:, None]) & ~events[None, :]).any(axis=1)
+        return last, np.where(censored_last, last, np.inf)
+
+    x_last, x_known = ends(x_counts, x_pool, x_pool.events_at.any(axis=1))
+    y_last, y_known = ends(y_counts, y_pool, y_pool.events_at.any(axis=1))
+    tau = np.minimum(x_known, y_known)
+    # Both curves reach 0: past the later of the two last times both are 0, so that bound loses nothing.
+    return np.where(np.isinf(tau), np.maximum(x_last, y_last), tau)
 
 
 def _km_area(deaths: np.ndarray, at_risk: np.ndarray, grid: np.ndarray, tau: np.ndarray) -> np.ndarray:
@@ -379,14 +416,14 @@ def logrank_pvalues(counts_x: np.ndarray, counts_y: np.ndarray, x: tuple[np.ndar
         z = np.where(var > 0, (dx.sum(axis=1) - expected) / np.sqrt(var), np.nan)
     p_value = 2 * ndtr(-np.abs(z))
     # Restricted to the shorter follow-up of the two samples, where both Kaplan–Meier curves are defined.
-    tau = np.minimum(np.where(cx > 0, px.times, -np.inf).max(axis=1), np.where(cy > 0, py.times, -np.inf).max(axis=1))
+    tau = _follow_up(cx, px, y_counts=cy, y_pool=py)
     area_x, area_y = _km_area(dx, nx, grid, tau), _km_area(dy, ny, grid, tau)
     x_faster = area_x < area_y - 1e-9 * np.maximum(tau, 1.0)
     return p_value, x_faster, d.sum(axis=1) > 0
 
 
 def simulate_power(baseline: Baseline, n_seeds: int, effect: float, *, alpha: float, holm_m: int, sims: int,
-                   rng: np.random.Generator, eval_every: float,
+                   rng: np.random.Generator, eval_every: float, shared_until: float | None = None,
                    progress: Callable[[int], Any] | None = None) -> PowerResult:
     """Power at ``n_seeds`` per arm and ``effect``: the fraction of ``sims`` simulated experiments that detect.
 
@@ -399,15 +436,18 @@ def simulate_power(baseline: Baseline, n_seeds: int, effect: float, *, alpha: fl
         sims: simulated experiments.
         rng: the generator every draw comes from (baseline draws, then method draws).
         eval_every: the evaluation grid (0: no rounding).
+        shared_until: the method run of a seed is its baseline run up to this step (see :func:`scale_times`); the
+            two arms are then one draw of seeds. None: independent arms.
         progress: called with the number of simulations done after each block.
 
     Returns:
         The :class:`PowerResult`.
     """
-    method = scale_times(baseline.times, baseline.events, baseline.budgets, effect, eval_every)
+    method = scale_times(baseline.times, baseline.events, baseline.budgets, effect, eval_every, shared_until)
     base = (baseline.times, baseline.events)
     counts_b = draw_arm(baseline.n_runs, n_seeds, sims, rng)
-    counts_m = draw_arm(baseline.n_runs, n_seeds, sims, rng)
+    # Shared trajectories: a seed's method run continues that seed's baseline run, so both arms hold the same draws.
+    counts_m = counts_b if shared_until is not None else draw_arm(baseline.n_runs, n_seeds, sims, rng)
     detected = 0
     for start in range(0, sims, _BLOCK):
         block = slice(start, min(start + _BLOCK, sims))
@@ -421,7 +461,7 @@ def simulate_power(baseline: Baseline, n_seeds: int, effect: float, *, alpha: fl
 
 def power_table(baseline: Baseline, seeds: Sequence[int], effects: Sequence[float], *, alpha: float = 0.05,
                 holm_m: int = 1, sims: int = 2000, seed: int = 0, eval_every: float | None = None,
-                progress: bool = False) -> tuple[list[dict[str, Any]], float]:
+                shared_until: float | None = None, progress: bool = False) -> tuple[list[dict[str, Any]], float]:
     """The power table (:data:`POWER_COLUMNS`), one row per number of seeds and effect, in the given order.
 
     Args:
@@ -434,6 +474,8 @@ def power_table(baseline: Baseline, seeds: Sequence[int], effects: Sequence[floa
         seed: the seed of the one ``numpy.random.Generator(PCG64(seed))`` every draw comes from, so a table
             reproduces (given the same ``seeds`` and ``effects``, in the same order).
         eval_every: the evaluation grid; None: :func:`infer_eval_every`; 0: no rounding.
+        shared_until: the step up to which a seed's method run is its baseline run (S2D against Only Sparse: its
+            switch point); None: independent arms.
         progress: show a tqdm bar (on a terminal) while simulating.
 
     Returns:
@@ -458,6 +500,8 @@ def power_table(baseline: Baseline, seeds: Sequence[int], effects: Sequence[floa
         eval_every = infer_eval_every(baseline.times, baseline.events)
     elif not math.isfinite(eval_every) or eval_every < 0:
         raise ValueError(f"--eval-every must be a non-negative number of steps (0: no rounding), got {eval_every}")
+    if shared_until is not None and (not math.isfinite(shared_until) or shared_until < 0):
+        raise ValueError(f"--shared-until must be a non-negative number of steps, got {shared_until}")
     rng = np.random.Generator(np.random.PCG64(seed))
     total = sims * len(seeds) * len(effects)
     bar = None
@@ -470,14 +514,16 @@ def power_table(baseline: Baseline, seeds: Sequence[int], effects: Sequence[floa
         for n in seeds:
             for effect in effects:
                 result = simulate_power(baseline, n, effect, alpha=alpha, holm_m=holm_m, sims=sims, rng=rng,
-                                        eval_every=eval_every, progress=bar.update if bar is not None else None)
+                                        eval_every=eval_every, shared_until=shared_until,
+                                        progress=bar.update if bar is not None else None)
                 low, high = result.ci()
                 rows.append({"schedule": baseline.schedule, "env": baseline.env, "n_seeds": n, "effect": effect,
                              "power": round(result.power, 6), "power_ci_low": round(low, 6),
                              "power_ci_high": round(high, 6), "sims": sims, "alpha": alpha, "holm_m": holm_m,
                              "alpha_per_test": float(f"{alpha / holm_m:.6g}"),
                              "eval_every": _num(eval_every), "baseline_runs": baseline.n_runs,
-                             "baseline_events": baseline.n_events})
+                             "baseline_events": baseline.n_events,
+                             "shared_until": "" if shared_until is None else _num(shared_until)})
     finally:
         if bar is not None:
             bar.close()
@@ -548,6 +594,9 @@ def _summary(baseline: Baseline, rows: Sequence[Mapping[str, Any]], eval_every: 
              f" ({baseline.n_runs - baseline.n_events} censored)"]
     for column, values in baseline.pooled.items():
         lines.append(f"  pools {len(values)} {column} values: {', '.join(values)}")
+    if args.shared_until is not None:
+        lines.append(f"shared trajectories: a seed's method run is its baseline run up to {_num(args.shared_until)} "
+                     "steps (one draw of seeds for both arms; only later times are scaled)")
     lines += [f"evaluation grid: {grid}",
               f"two-sided log-rank, alpha {args.alpha:g} / holm-m {args.holm_m} = {args.alpha / args.holm_m:.4g} "
               f"per test; {args.sims} simulations per cell, seed {args.seed}",
@@ -594,6 +643,8 @@ def run_power(args: argparse.Namespace) -> int:
     if args.eval_every is not None and args.eval_every < 0:
         raise ValueError(f"--eval-every must be a non-negative number of steps (0: no rounding), got "
                          f"{args.eval_every}")
+    if args.shared_until is not None and not (math.isfinite(args.shared_until) and args.shared_until >= 0):
+        raise ValueError(f"--shared-until must be a non-negative number of steps, got {args.shared_until:g}")
     baseline = load_baseline(args.survival_csv, args.schedule, args.env)
     if args.eval_every:
         # A measured time off the given grid is rounded up too, so effect 1 would already look slower.
@@ -603,7 +654,8 @@ def run_power(args: argparse.Namespace) -> int:
                   f"{', '.join(map(str, off[:5]))}{', ...' if len(off) > 5 else ''} are not on that grid; the method "
                   "arm's rounded times are later than an exact scaling would give", file=sys.stderr)
     rows, eval_every = power_table(baseline, seeds, effects, alpha=args.alpha, holm_m=args.holm_m, sims=args.sims,
-                                   seed=args.seed, eval_every=args.eval_every, progress=not args.no_progress)
+                                   seed=args.seed, eval_every=args.eval_every, shared_until=args.shared_until,
+                                   progress=not args.no_progress)
     print(_summary(baseline, rows, eval_every, args.eval_every is None, args))
     atomic_write_csv(out, rows, POWER_COLUMNS)
     written = [out]
@@ -646,6 +698,10 @@ def add_power_parser(subparsers: Any) -> argparse.ArgumentParser:
     parser.add_argument("--eval-every", type=float, metavar="STEPS",
                         help="evaluation grid the scaled times are rounded up to; 0: no rounding (default: the "
                              "greatest common divisor of the baseline's event times)")
+    parser.add_argument("--shared-until", type=float, metavar="STEPS",
+                        help="the method shares each seed's baseline trajectory up to this step (S2D against Only "
+                             "Sparse: its switch point C): both arms are one draw of seeds, times up to it are the "
+                             "baseline's and only later ones are scaled (default: independent arms)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.set_defaults(func=run_power)
     return parser
