@@ -309,21 +309,20 @@ def scale_times(times: np.ndarray, events: np.ndarray, budgets: np.ndarray, effe
     events = np.asarray(events, dtype=bool)
     budgets = np.asarray(budgets, dtype=float)
     if shared_until is None:
+        changed = np.ones(times.shape, dtype=bool)
         scaled = times * effect
     else:
-        scaled = np.where(times > shared_until, shared_until + (times - shared_until) * effect, times)
+        # Learned by T: the very run the baseline arm has, its measured time kept (not re-rounded).
+        changed = times > shared_until
+        scaled = np.where(changed, shared_until + (times - shared_until) * effect, times)
     if eval_every:
         # Rounded up: a run that learns between two evaluations is first seen learned at the next one. The
         # 1e-9-of-a-grid-step slack keeps float error (3000 * 1.1 = 3300.0000000000005) from adding a step.
-        scaled = np.ceil(scaled / eval_every - 1e-9) * eval_every
+        scaled = np.where(changed, np.ceil(scaled / eval_every - 1e-9) * eval_every, scaled)
     late = scaled > budgets
     # A censored run keeps its own time and stays censored: when it would have learned is unknown (conservative).
     out_times = np.where(events, np.where(late, budgets, scaled), times)
     out_events = events & ~late
-    if shared_until is not None:
-        # Learned by T: the very run the baseline arm has, not re-rounded (an off-grid measured time stays put).
-        kept = events & (times <= shared_until)
-        out_times, out_events = np.where(kept, times, out_times), np.where(kept, True, out_events)
     return out_times, out_events
 
 
@@ -353,23 +352,19 @@ def _pools(grid: np.ndarray, *arms: tuple[np.ndarray, np.ndarray]) -> list[_Pool
                   (t[:, None] >= grid[None, :]).astype(float)) for t, e in arms]
 
 
-def _follow_up(x_counts: np.ndarray, x_pool: _Pool, *, y_counts: np.ndarray, y_pool: _Pool) -> np.ndarray:
-    """Per experiment, the time up to which both samples' Kaplan–Meier curves are known: the shorter follow-up.
+def _follow_up(counts: np.ndarray, pool: _Pool) -> tuple[np.ndarray, np.ndarray]:
+    """Per experiment, a sample's latest time and the time up to which its Kaplan–Meier curve is known.
 
-    A sample's curve is known up to its latest time; past it too where every run still at risk then learned (the
-    curve reaches 0 and stays there). Without that, a method arm whose runs all learned by ``t`` and a baseline
-    that had learned no more before ``t`` would tie on the area up to ``t``, however much later the baseline learns.
+    The curve is known up to the latest time, and past it too where every run still at risk then learned (the
+    curve reaches 0 and stays there): infinity. Without that, a method arm whose runs all learned by ``t`` and a
+    baseline that had learned no more before ``t`` would tie on the area up to ``t``, however late the baseline
+    learns.
     """
-    def ends(counts: np.ndarray, pool: _Pool, events: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        last = np.where(counts > 0, pool.times, -np.inf).max(axis=1)
-        censored_last = ((counts > 0) & (pool.times[None, :] == last[:, None]) & ~events[None, :]).any(axis=1)
-        return last, np.where(censored_last, last, np.inf)
-
-    x_last, x_known = ends(x_counts, x_pool, x_pool.events_at.any(axis=1))
-    y_last, y_known = ends(y_counts, y_pool, y_pool.events_at.any(axis=1))
-    tau = np.minimum(x_known, y_known)
-    # Both curves reach 0: past the later of the two last times both are 0, so that bound loses nothing.
-    return np.where(np.isinf(tau), np.maximum(x_last, y_last), tau)
+    drawn = counts > 0
+    last = np.where(drawn, pool.times, -np.inf).max(axis=1)
+    censored = ~pool.events_at.any(axis=1)  # every event time is on the grid
+    censored_last = (drawn & (pool.times[None, :] == last[:, None]) & censored[None, :]).any(axis=1)
+    return last, np.where(censored_last, last, np.inf)
 
 
 def _km_area(deaths: np.ndarray, at_risk: np.ndarray, grid: np.ndarray, tau: np.ndarray) -> np.ndarray:
@@ -415,8 +410,11 @@ def logrank_pvalues(counts_x: np.ndarray, counts_y: np.ndarray, x: tuple[np.ndar
         var = np.where(n > 1, nx * ny * d * (n - d) / (n**2 * (n - 1)), 0.0).sum(axis=1)
         z = np.where(var > 0, (dx.sum(axis=1) - expected) / np.sqrt(var), np.nan)
     p_value = 2 * ndtr(-np.abs(z))
-    # Restricted to the shorter follow-up of the two samples, where both Kaplan–Meier curves are defined.
-    tau = _follow_up(cx, px, y_counts=cy, y_pool=py)
+    # Restricted to the shorter follow-up of the two samples, where both Kaplan–Meier curves are defined; where
+    # both reach 0, the later of their last times (both are 0 past it, so that bound loses nothing).
+    (x_last, x_known), (y_last, y_known) = _follow_up(cx, px), _follow_up(cy, py)
+    tau = np.minimum(x_known, y_known)
+    tau = np.where(np.isinf(tau), np.maximum(x_last, y_last), tau)
     area_x, area_y = _km_area(dx, nx, grid, tau), _km_area(dy, ny, grid, tau)
     x_faster = area_x < area_y - 1e-9 * np.maximum(tau, 1.0)
     return p_value, x_faster, d.sum(axis=1) > 0
